@@ -118,13 +118,18 @@ FixRotSPHMerge::FixRotSPHMerge(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
       else error->all(FLERR, "fix rotsph/merge: 'bounce' must be yes or no, got '{}'", v);
     } else if (k == "cascade") {
       cascade = count(i, "cascade", " (passes per step)");
+    } else if (k == "allowed_overlap") {
+      const double a = number(i, "allowed_overlap");
+      if (!(a >= 0.0 && a < 1.0))
+        error->all(FLERR, "fix rotsph/merge: allowed_overlap (relative overlap of a contact) must be in [0, 1), got {}", a);
+      allowed2 = a * a;
     } else if (k == "outgrow") {
       const std::string v = value(i, "outgrow");
       if (v == "stop") outgrow_stop = true;
       else if (v == "warn") outgrow_stop = false;
       else error->all(FLERR, "fix rotsph/merge: unknown outgrow action '{}' (stop, warn)", v);
     } else
-      error->all(FLERR, "fix rotsph/merge: unknown keyword '{}' (G, fv, fw, normal, tangential, overlap, search, absorbed, dead, rounds, cascade, outgrow, bounce)", k);
+      error->all(FLERR, "fix rotsph/merge: unknown keyword '{}' (G, fv, fw, normal, tangential, overlap, search, absorbed, dead, rounds, cascade, allowed_overlap, outgrow, bounce)", k);
   }
   if (!bounce && search != SWEPT)
     error->all(FLERR, "fix rotsph/merge: 'bounce no' needs 'search swept' (its memory of contacts must be the same on every rank)");
@@ -296,15 +301,14 @@ int FixRotSPHMerge::classify(const Sphere &A, const Sphere &B, double dt, double
     return (hs::bound(A, B, G, fv) && hs::subcritical(hs::merger(A, B), G, fw)) ? K_MERGE : K_BOUNCE;
   };
   if (d2 < R * R) {
-    double xp[3], xn[3];
-    for (int k = 0; k < 3; k++) {
-      xp[k] = dx[k] - dv[k] * dt;
-      xn[k] = dx[k] + 2.0 * dv[k] * dt;
-    }
     const double b = hs::dot(dx, dv);
+    // a relative overlap within the allowed one (OpenSPH collision.allowed_overlap): touching,
+    // a collision if approaching (e.g. a pair brought together again after a bounce), else nothing.
+    // Geometric, so the classification does not depend on the step
+    if (1.0 - d2 / (R * R) <= allowed2) return b < 0.0 ? collide() : -1;
+    double xp[3];
+    for (int k = 0; k < 3; k++) xp[k] = dx[k] - dv[k] * dt;
     if (b < 0.0 && hs::dot(xp, xp) >= R * R) return collide();    // a contact caught late
-    // separating, apart within two steps (e.g. a pair that has just bounced): nothing to resolve
-    if (b > 0.0 && hs::dot(xn, xn) >= R * R) return -1;
     switch (overlap) {
       case MERGE: return K_OVMERGE;
       case REPEL: return d2 > 0.0 ? K_REPEL : -1;
@@ -662,6 +666,9 @@ void FixRotSPHMerge::gather_live()
     }
     g.m = b[16];
     g.r = b[17];
+    g.tev = -1.0;
+    g.virt = false;
+    g.partner = 0;
   }
   std::sort(gs.begin(), gs.end(), [](const GSphere &a, const GSphere &b) { return a.tag < b.tag; });
 }
@@ -783,19 +790,23 @@ void FixRotSPHMerge::swept_pairs()
 
 // The step's events in passes. Pass 0: every candidate pair of the step (collisions within the
 // step, overlaps), each sphere in at most one event (the matching). With 'cascade N' > 1 (overlap
-// pass or glue) the overlap merges then continue within the same step, as in OpenSPH's
-// HardSphereSolver::collide (an event queue in which a merger is searched again, up to
-// collision.max_bounces = 100 events per particle and step): passes 1.. search the pairs again
-// with the survivors' new state (spheres that bounced or were repelled sit out) and merge the
-// overlapping pairs one after the other in ID order, each tested again (escape speed, spin) with
-// the current state of both, until a pass merges nothing or N passes are done. So the merging of
-// a hand-off's overlapping spheres completes within a step whatever the step, instead of taking
-// one step per merge of each sphere (the former behaviour, cascade 1: the early reaccumulation
-// then depended on the number of steps, not on the time).
+// pass or glue) the events then continue within the same step, as in OpenSPH's
+// HardSphereSolver::collide (an event queue in which the spheres of an event are searched again
+// for later events in the step, up to collision.max_bounces = 100 per particle and step): passes
+// 1.. search the pairs again with the current state (mergers, and bounced spheres with their new
+// velocities from the drift-back start position of the bounce) and handle the events one after
+// the other in the order of their contact times, each tested again (escape speed, spin) on the
+// current state of both: overlap merges (not with a sphere that bounced this step, whose start
+// position is virtual), and collisions later in the step than both spheres' previous events (not
+// the pair that has just bounced off each other). Until a pass does nothing or N passes are done.
+// So the merging of a hand-off's overlapping spheres completes within a step, and a large body
+// hit by many spheres in one step takes all of them, whatever the step; with one event per
+// sphere per step (cascade 1, the former behaviour) the early reaccumulation followed the number
+// of steps, and deferred collisions turned into pass-throughs, so M_LR depended on the step.
 void FixRotSPHMerge::swept_step()
 {
   gather_live();
-  std::vector<char> out;    // absorbed, bounced or repelled this step: not in later passes
+  std::vector<char> out;    // absorbed or repelled this step: not in later passes
   for (int pass = 0; pass < cascade; pass++) {
     if (pass > 0) {
       size_t k = 0;
@@ -875,7 +886,8 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
       still.insert({c.ta, c.tb});
       c.kind = -1;
     }
-    if (c.kind >= 0 && (pass == 0 || c.kind == K_OVMERGE)) cand.push_back(c);
+    if (c.kind >= 0 && (pass == 0 || c.kind == K_OVMERGE || c.kind == K_MERGE || c.kind == K_BOUNCE))
+      cand.push_back(c);
   }
   if (!bounce) contacts.swap(still);
   n_pass += npass;
@@ -884,6 +896,12 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
   if (pass == 0) rmax_live = r;
   const int nc = (int) cand.size();
   if (nc == 0) return false;
+  if (pass > 0)    // one after the other, in the order of their contact times (overlaps: 0)
+    std::sort(cand.begin(), cand.end(), [](const Cand &a, const Cand &b) {
+      if (a.tau != b.tau) return a.tau < b.tau;
+      if (a.ta != b.ta) return a.ta < b.ta;
+      return a.tb < b.tb;
+    });
 
   // pass 0: the same matching as with the list, done on the whole set by every rank; later
   // passes: every candidate in turn, tested again below
@@ -932,28 +950,39 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
     rmass[i] = s.m;
     radius[i] = s.r;
   };
-  bool merged = false, waiting = false;
+  bool merged = false, waiting = false, bounced = false;
   for (int q = 0; q < nc; q++) {
     const Cand &c = cand[q];
     if (!accepted[q]) {
-      // an overlap merge not matched in pass 0 goes on to the next pass
-      if (c.kind == K_OVMERGE && pass + 1 < cascade) waiting = true;
+      // an event not matched in pass 0 goes on to the next pass
+      if (pass + 1 < cascade) waiting = true;
       else n_defer++;
       continue;
     }
+    double tau = c.tau;
+    int kind = c.kind;
     if (pass > 0) {
       // one after the other: a sphere may have merged (or been absorbed) earlier in this pass
-      double tau;
       bool through;
-      if (out[c.i] || out[c.j] || classify(sph(c.i), sph(c.j), dt, tau, through) != K_OVMERGE) continue;
+      if (out[c.i] || out[c.j]) continue;
+      kind = classify(sph(c.i), sph(c.j), dt, tau, through);
+      const GSphere &a = gs[c.i], &b = gs[c.j];
+      if (kind == K_OVMERGE) {
+        // a sphere that bounced this step sits at a virtual start position: no overlaps with it
+        if (a.virt || b.virt) continue;
+      } else if (kind == K_MERGE || kind == K_BOUNCE) {
+        // a later event of both spheres, not the pair that has just bounced off each other
+        if (!(tau > std::fmax(a.tev, b.tev)) || (a.partner == b.tag && b.partner == a.tag)) continue;
+      } else
+        continue;
     }
     Sphere A = sph(c.i), B = sph(c.j);
     GSphere &ga = gs[c.i], &gb = gs[c.j];
     const int il = own(c.ta), jl = own(c.tb);
-    if (c.kind == K_MERGE || c.kind == K_OVMERGE) {
+    if (kind == K_MERGE || kind == K_OVMERGE) {
       const Sphere C = bounce ? hs::merger(A, B) : fitted(c.i, c.j, A, B);
       n_merge++;
-      if (c.kind == K_OVMERGE) n_ovmerge++;
+      if (kind == K_OVMERGE) n_ovmerge++;
       m_absorbed += B.m;
       merged = true;
       // the survivor carries both forces, and their torque about the merger (see apply())
@@ -974,6 +1003,10 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
       }
       ga.m = C.m;
       ga.r = C.r;
+      // the merger exists from the event on; its start position is virtual if a part's was
+      ga.tev = std::fmax(std::fmax(ga.tev, gb.tev), kind == K_MERGE ? tau : 0.0);
+      ga.virt = ga.virt || gb.virt;
+      ga.partner = 0;
       out[c.j] = 1;
       if (il >= 0) {
         store(il, C);
@@ -992,26 +1025,34 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
               ? contacts.erase(it) : std::next(it);
         next_reneighbor = update->ntimestep + 1;
       }
-    } else if (c.kind == K_BOUNCE) {
+    } else if (kind == K_BOUNCE) {
       n_bounce++;
-      const double tau = c.tau;
       hs::bounce_at_contact(A, B, tau, en, et);
-      auto kick_torque = [&](int a, const GSphere &g, const Sphere &s) {
+      // the gathered copy follows the bounce (a later pass may take the sphere again); the next
+      // half-kick uses this step's force at the moved position, so a torque (x_old - x_new) x f
+      // keeps its change of the total angular momentum
+      auto moved = [&](int a, GSphere &g, const Sphere &s, tagint other) {
         double dxo[3], t[3];
         for (int k = 0; k < 3; k++) dxo[k] = g.x[k] - s.x[k];
         hs::cross(dxo, g.f, t);
-        for (int k = 0; k < 3; k++) torque[a][k] = g.t[k] + t[k];
+        for (int k = 0; k < 3; k++) {
+          g.t[k] += t[k];
+          g.x[k] = s.x[k];
+          g.v[k] = s.v[k];
+          g.w[k] = s.w[k];
+        }
+        g.tev = tau;
+        g.virt = true;
+        g.partner = other;
+        if (a >= 0) {
+          store(a, s);
+          for (int k = 0; k < 3; k++) torque[a][k] = g.t[k];
+        }
       };
-      if (il >= 0) {
-        kick_torque(il, ga, A);
-        store(il, A);
-      }
-      if (jl >= 0) {
-        kick_torque(jl, gb, B);
-        store(jl, B);
-      }
-      out[c.i] = out[c.j] = 1;
-    } else if (c.kind == K_REPEL) {
+      moved(il, ga, A, c.tb);
+      moved(jl, gb, B, c.ta);
+      bounced = true;
+    } else if (kind == K_REPEL) {
       n_repel++;
       double nrm[3] = {B.x[0] - A.x[0], B.x[1] - A.x[1], B.x[2] - A.x[2]};
       const double d = std::sqrt(hs::dot(nrm, nrm));
@@ -1022,5 +1063,5 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
       out[c.i] = out[c.j] = 1;
     }
   }
-  return merged || waiting;
+  return merged || waiting || bounced;
 }

@@ -44,6 +44,7 @@ class FixRotSPHMerge : public Fix {
   Overlap overlap = PASS;
   Search search = LIST;
   int maxrounds = 16;
+  double allowed2 = 1e-4;    // squared allowed relative overlap of a contact (OpenSPH collision.allowed_overlap 0.01)
   int cascade = 100;    // search swept: most event passes per step (OpenSPH: collision.max_bounces 100; 1 = former)
   bool outgrow_stop = true;
   // bounce no: a colliding pair that fails the merge tests gets no hard-sphere bounce (a pair
@@ -89,6 +90,9 @@ class FixRotSPHMerge : public Fix {
   struct GSphere {
     double x[3], v[3], w[3], f[3], t[3], m, r;
     tagint tag;
+    double tev;       // this step: time of its latest event within the step (-1: none yet) [s]
+    bool virt;        // this step: it bounced, its start position is virtual (the bounce's drift back)
+    tagint partner;   // this step: the sphere it last bounced off (0: none)
   };
   std::vector<GSphere> gs;                 // gathered live spheres, sorted by ID
   std::vector<double> gsend, grecv;
