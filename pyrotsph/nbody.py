@@ -101,8 +101,14 @@ def find_escapers(s: Spheres, escape_radius: float, G: float = G_SI, mode: str =
     """Boolean mask of spheres farther than ``escape_radius`` from the centre of mass of ``s``
     and on unbound orbits.
 
-    mode "inside" (default): 0.5 |v - v_cm|^2 - G M(<d) / d > 0, M(<d) the mass of all spheres at
-    least as close to the centre of mass as this one (itself included), d its distance from it;
+    mode "inside" (default): unbound both about the centre of mass and about the most massive
+    sphere L, each with the mass inside: 0.5 |v - v_c|^2 - G M_c(<d) / d > 0 for (x_c, v_c) =
+    (x_cm, v_cm) and (x_L, v_L), M_c(<d) the mass of all spheres at least as close to x_c as
+    this one (itself included), d its distance from x_c; the largest sphere never escapes. The
+    second test is needed because the largest remnant may itself move faster than the escape
+    speed relative to the centre of mass (the impactor's momentum, ejecta thrown back): by the
+    first test alone it and the fragments falling back onto it would leave (a 100 km target at
+    Q*_D lost its largest remnant 36 min after the hand-off, docs/validation.md);
     mode "largest": positive two-body energy relative to the most massive sphere,
     0.5 |v - v_L|^2 - G (m + M_L) / |x - x_L| > 0 (the largest sphere never escapes). "largest"
     suits a dominant largest remnant; without one (a cloud of similar spheres) the largest
@@ -128,11 +134,22 @@ def find_escapers(s: Spheres, escape_radius: float, G: float = G_SI, mode: str =
         out = far & (e > 0)
         out[L] = False
         return out
+    L = int(np.argmax(s.m))
+    out = far & _unbound_inside(s, xc, vc, G) & _unbound_inside(s, s.x[L], s.v[L], G)
+    out[L] = False
+    return out
+
+
+def _unbound_inside(s: Spheres, xc, vc, G: float) -> np.ndarray:
+    """0.5 |v - vc|^2 - G M(<d) / d > 0 about the point xc moving with vc, M(<d) the mass of the
+    spheres at least as close to xc (itself included); the sphere at xc itself: False."""
+    d = np.linalg.norm(s.x - xc, axis=1)
     order = np.argsort(d, kind="stable")
-    inside = np.empty(n)
+    inside = np.empty(len(s))
     inside[order] = np.cumsum(s.m[order])
-    e = 0.5 * ((s.v - vc) ** 2).sum(1) - G * inside / np.maximum(d, 1e-300)
-    return far & (e > 0)
+    with np.errstate(divide="ignore"):
+        e = 0.5 * ((s.v - vc) ** 2).sum(1) - G * inside / d
+    return e > 0
 
 
 def time_step(s: Spheres, G: float = G_SI, factor: float = 0.05, dt_max: float | None = None) -> float:
@@ -599,14 +616,15 @@ def run_reaccumulation(spheres: Spheres, t_end: float | None = None, *, G: float
 
 
 def _receding_escapers(s: Spheres, radius: float, G: float) -> np.ndarray:
-    """Unbound (0.5 |v - v_cm|^2 > G M(<d) / d) spheres beyond ``radius`` from the centre of mass
-    that move away from it."""
+    """Spheres beyond ``radius`` from the centre of mass, unbound by :func:`find_escapers`
+    ("inside"), that move away from the centre of mass and from the largest sphere."""
     M = s.m.sum()
     xc = (s.m[:, None] * s.x).sum(0) / M
     vc = (s.m[:, None] * s.v).sum(0) / M
-    dx, dv = s.x - xc, s.v - vc
+    L = int(np.argmax(s.m))
     out = find_escapers(s, radius, G, "inside")
-    return out & (np.einsum("ij,ij->i", dx, dv) > 0)
+    out &= np.einsum("ij,ij->i", s.x - xc, s.v - vc) > 0
+    return out & (np.einsum("ij,ij->i", s.x - s.x[L], s.v - s.v[L]) > 0)
 
 
 def _flag_and_delete(lmp, ids: set):

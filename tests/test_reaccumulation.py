@@ -237,6 +237,29 @@ def test_find_escapers():
         assert out.tolist() == [False, True, False, False]  # fast and far; slow one bound; near one stays
 
 
+def _remnant_moving_off_the_centre_of_mass():
+    """A remnant A (R = 1 km) with a satellite on a bound orbit 3 km out, both moving at 2 m/s
+    (1.6 A's surface escape speed) from the centre of mass, balanced by a fast fragment B
+    (M_A / 2 at -4 m/s): 50 km / 100 km from the centre of mass on opposite sides (the
+    remnant of a disruption moving off the system's centre of mass, docs/validation.md)."""
+    ma = mass_of(1000.0)
+    vsat = 0.3  # circular speed at 3 km: sqrt(G M_A / 3e3) = 0.50 m/s; escape 0.71 m/s
+    return Spheres(x=[[5e4, 0, 0], [5.3e4, 0, 0], [-1e5, 0, 0]], v=[[2.0, 0, 0], [2.0, vsat, 0], [-4.0, 0, 0]],
+                   m=[ma, 1e6, 0.5 * ma], r=[1000.0, 5.0, 794.0])
+
+
+def test_the_largest_remnant_and_what_is_bound_to_it_do_not_escape():
+    s = _remnant_moving_off_the_centre_of_mass()
+    G_ma = G * s.m[0]
+    assert 0.5 * 2.0**2 > G_ma / 5e4 + G * s.m[1] / 5.3e4  # unbound about the centre of mass
+    assert 0.5 * 0.3**2 < G_ma / 3e3  # the satellite is bound to A
+    for mode in ("inside", "largest"):
+        assert find_escapers(s, 1e4, G, mode).tolist() == [False, False, True]
+    # in a run (escapes decided before the first chunk and after each): A keeps its satellite
+    res = run_reaccumulation(s, 200.0, gravity="direct", dt=1.0, chunk=20, escape_radius=1e4)
+    assert res.escaped.id.tolist() == [3] and sorted(res.spheres.id.tolist()) == [1, 2]
+
+
 def test_far_ejecta_at_the_handoff_leave_before_the_first_run():
     # LAMMPS_NOTES "far-flung ejecta": fragments 1000 km out would break the bins. Placed in
     # opposite pairs, so the centre of mass stays at the body.
