@@ -110,8 +110,9 @@ def test_handoff_without_overlaps_adds_no_energy():
     res = run_granular(sp, 60 * 0.3, granular=g, gravity=None, dt=0.3, chunk=60)
     assert kinetic_energy(res.spheres) == 0.0
     bad = run_granular(sp, 60 * 0.3, granular=g, gravity=None, dt=0.3, chunk=60, separate_overlaps=False)
-    # the overlaps' elastic energy flings every sphere away (all escape), far above the binding energy
-    assert len(bad.escaped) == len(sp) and bad.history[-1]["energy"] > 1e6 * G * sp.mass**2 / 300.0
+    # the overlaps' elastic energy flings every sphere away (all escape but the largest, which
+    # never does: nbody.find_escapers), far above the binding energy
+    assert len(bad.escaped) == len(sp) - 1 and len(bad.spheres) == 1 and bad.history[-1]["energy"] > 1e6 * G * sp.mass**2 / 300.0
     # with gravity the total energy (kinetic + gravity of the separated spheres) only decreases
     res = run_granular(sp, 30.0, granular=g, gravity="direct", dt=0.05, chunk=100)
     e = [h["energy"] for h in res.history]
