@@ -139,6 +139,8 @@ def main(argv=None):
     ap.add_argument("--results", default=RESULTS)
     ap.add_argument("--outroot", default=os.path.join(REPO, "out", "validation"))
     ap.add_argument("--plot", action="store_true", help="only redraw the figure and print the tables")
+    ap.add_argument("--table-tag", default="", metavar="TAG",
+                    help="the set of cases the figure and the main table show (default: the base cases)")
     args = ap.parse_args(argv)
     overrides = overrides_from(args.set)
     if overrides and not args.tag:
@@ -185,8 +187,10 @@ def main(argv=None):
         if comm.rank != 0:
             return 0
     rows = load_rows(args.results)
-    plot([r for r in rows if not r.get("tag")], os.path.splitext(args.results)[0] + ".png")
-    table(rows)
+    main_rows = [r for r in rows if r.get("tag", "") == args.table_tag]
+    suffix = f"_{args.table_tag}" if args.table_tag else ""
+    plot(main_rows, os.path.splitext(args.results)[0] + suffix + ".png")
+    table(rows, args.table_tag)
     return 0
 
 
@@ -224,9 +228,10 @@ def _sel(rows, D, a, n):
     return [r for r in rows if (r["D_m"], r["angle_deg"], r["particles"]) == (D, a, n)]
 
 
-def table(rows):
-    """Print the markdown tables: M_LR/M_tot by case, measured Q*_D against BA99, the variants."""
-    base = [r for r in rows if not r.get("tag")]
+def table(rows, main_tag=""):
+    """Print the markdown tables: M_LR/M_tot by case (the cases tagged ``main_tag``; default the
+    base cases), measured Q*_D against BA99, the other variants."""
+    base = [r for r in rows if r.get("tag", "") == main_tag]
     qs = sorted({r["q_ratio"] for r in base})
     print("| D [km] | angle [deg] | N | " + " | ".join(f"Q/Q*_D = {q:g}" for q in qs)
           + " | Q*_D measured / BA99 | Q*_D measured [J/kg] | BA99 [J/kg] |")
@@ -240,7 +245,7 @@ def table(rows):
         meas = "not bracketed" if m is None else f"{m:.3g}"
         meas_abs = "" if m is None else f"{m * qstar:.3g}"
         print(f"| {D / 1e3:g} | {a:g} | {n} | {cells} | {meas} | {meas_abs} | {qstar:.3g} |")
-    var = [r for r in rows if r.get("tag")]
+    var = [r for r in rows if r.get("tag", "") != main_tag]
     if var:
         print("\n| variant | case | overrides | M_LR/M_tot | fragments | N-body end [s] | wall SPH + N-body [s] |")
         print("|---|---|---|---|---|---|---|")

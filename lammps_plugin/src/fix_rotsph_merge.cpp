@@ -951,11 +951,13 @@ bool FixRotSPHMerge::swept_pass(int pass, std::vector<char> &out)
     radius[i] = s.r;
   };
   bool merged = false, waiting = false, bounced = false;
+  // whether swept_step() runs another pass after this one (see there)
+  const bool more = pass + 1 < cascade && (overlap == PASS || overlap == GLUE) && bounce;
   for (int q = 0; q < nc; q++) {
     const Cand &c = cand[q];
     if (!accepted[q]) {
-      // an event not matched in pass 0 goes on to the next pass
-      if (pass + 1 < cascade) waiting = true;
+      // an event not matched in pass 0 goes on to the next pass (else to the next step)
+      if (more) waiting = true;
       else n_defer++;
       continue;
     }
