@@ -1,7 +1,7 @@
 """Step convergence of the N-body phase as an ensemble (issue 8): the paper scene's real 10k hand-off
 (tests/data/paper10k_handoff.npz; see tests/test_nbody_step.py) run for T seconds at the step cap
 dt_max = 10 s and 5 s (dt_factor scaled with it, so the whole step is halved), unperturbed (seed 0)
-and with every position moved by 1e-6 m rms (seeds 1..K), so that the effect of the step can be told
+and with every position moved by 1e-6 m rms (seeds 1..K; --perturb sets it), so that the effect of the step can be told
 from the chaos of an N-body system with merging.
 
     .venv/bin/python benchmarks/nbody_step_ensemble.py --T 7200 --seeds 4 [--label NAME]
@@ -71,15 +71,17 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=4, help="seed 0 unperturbed, 1.. perturbed by 1e-6 m")
     ap.add_argument("--dt", type=float, nargs="+", default=[10.0, 5.0])
     ap.add_argument("--label", default="default")
+    ap.add_argument("--perturb", type=float, default=1e-6, help="rms position perturbation of seeds >= 1 [m]")
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--table", action="store_true")
     a = ap.parse_args(argv)
     rows = json.load(open(RESULTS)) if os.path.exists(RESULTS) else []
     if a.table:
         print(table(rows))
         return 0
-    for seed in range(a.seeds):
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
         for dt in a.dt:
-            row = dict(label=a.label, **one(dt, a.T, seed))
+            row = dict(label=a.label, **one(dt, a.T, seed, a.perturb))
             print(json.dumps({k: v for k, v in row.items() if k != "m_lr_history"}), flush=True)
             rows = json.load(open(RESULTS)) if os.path.exists(RESULTS) else []
             rows.append(row)

@@ -9,12 +9,16 @@ and 45 deg, handed off 10 s after the impact. The phase runs with the scene's se
 overlap pass, restitution 0.5 / 1, escape radius 20 target radii) for T_TEST with the step cap
 10 s and with the whole step halved (cap 5 s, dt_factor 0.1). What it measures: M_LR / M and the
 bound mass (spheres left) / M at T_TEST, i.e. the reaccumulation of the target's overlapping
-spheres and of the slow ejecta over the first hours (most of M_LR is in place by then; over 5 days
-single runs differ by the chaos of the returning fragments, ~0.7 %: docs/reaccumulation.md).
-History of this test: with one event per sphere per step (cascade 1) M_LR at 2 h followed the
-number of steps (0.633 at dt 10 s, 0.680 at 5 s); with the overlap cascade alone it differed by
-8.4e-3 (an expected failure); with the event queue (collisions in the later passes too) and the
-geometric allowed overlap (instead of "apart within two steps") it differs by 1.3e-3.
+spheres and of the slow ejecta over the first hours (most of M_LR is in place by then).
+
+An N-body system with merging is chaotic: moving every sphere by 1 cm (rms) changes M_LR at 2 h
+by up to 1.4 % (sd 0.6 %), so one pair of runs cannot tell the step's effect from chaos. The test
+compares the means of an ensemble of four such perturbed hand-offs at each step (fixed seeds 1-4;
+escapes are decided every 300 s of simulated time at either step). Measured: 0.7799 (sd 0.0074)
+at 10 s, 0.7797 (sd 0.0047) at 5 s. History: with one event per sphere per step (cascade 1) M_LR
+at 2 h followed the number of steps (0.633 at 10 s, 0.680 at 5 s); with the overlap cascade
+alone single runs differed by 8.4e-3 and unperturbed-neighbourhood ensembles by 1.6 %, from the
+defects removed since (docs/reaccumulation.md, "Step convergence").
 """
 import os
 
@@ -38,24 +42,32 @@ def paper10k_handoff() -> Spheres:
 def run(s, dt_max, **merge):
     return run_reaccumulation(s, T_TEST, merge=dict(f_v=4.0, f_w=1.0, normal=0.5, tangential=1.0, overlap="pass",
                                                     **merge),
-                              dt_max=dt_max, dt_factor=0.2 * dt_max / 10.0, escape_radius=20 * R_TARGET)
+                              dt_max=dt_max, dt_factor=0.2 * dt_max / 10.0, escape_radius=20 * R_TARGET,
+                              chunk=int(300.0 / dt_max))  # escapes decided every 300 s at either step
+
+
+def perturbed(s: Spheres, seed: int, rms: float = 0.01) -> Spheres:
+    x = s.x + np.random.default_rng(seed).normal(0.0, rms / np.sqrt(3.0), s.x.shape)
+    return Spheres(x=x, v=s.v, m=s.m, r=s.r, type=s.type)
 
 
 def test_real_handoff_converges_when_the_step_is_halved():
-    s = paper10k_handoff()
-    assert len(s) >= 10000
-    out = []
-    for dtm in (10.0, 5.0):
-        r = run(s, dtm)
-        m_lr, bound = r.spheres.m.max() / s.mass, r.spheres.mass / s.mass
-        out.append((m_lr, bound))
-        print(f"dt_max {dtm:g} s: {r.steps} steps, {len(r.spheres)} left, {len(r.escaped)} escaped, "
-              f"M_LR/M {m_lr:.5f}, bound {bound:.5f}, merges {r.counters['merges']:.0f}, "
-              f"overlap merges {r.counters['overlap_merges']:.0f}, budget {r.mass_budget_error:.1e}")
-        assert abs(r.mass_budget_error) < 1e-14
-        assert len(r.spheres) + r.counters["merges"] + len(r.escaped) == len(s)  # every sphere accounted for
-    (a, ba), (b, bb) = out
-    print(f"halving the step: dM_LR {abs(a / b - 1):.2e}, d bound {abs(ba / bb - 1):.2e}")
+    s0 = paper10k_handoff()
+    assert len(s0) >= 10000
+    res = {10.0: [], 5.0: []}
+    for seed in (1, 2, 3, 4):
+        s = perturbed(s0, seed)
+        for dtm in res:
+            r = run(s, dtm)
+            res[dtm].append((r.spheres.m.max() / s.mass, r.spheres.mass / s.mass))
+            print(f"seed {seed}, dt_max {dtm:g} s: {r.steps} steps, {len(r.spheres)} left, {len(r.escaped)} escaped, "
+                  f"M_LR/M {res[dtm][-1][0]:.5f}, bound {res[dtm][-1][1]:.5f}, budget {r.mass_budget_error:.1e}")
+            assert abs(r.mass_budget_error) < 1e-14
+            assert len(r.spheres) + r.counters["merges"] + len(r.escaped) == len(s)  # every sphere accounted for
+    (a, ba), (b, bb) = (np.mean(res[10.0], axis=0), np.mean(res[5.0], axis=0))
+    sd = np.std([m for m, _ in res[10.0]], ddof=1), np.std([m for m, _ in res[5.0]], ddof=1)
+    print(f"halving the step: mean M_LR {a:.4f} vs {b:.4f} (sd {sd[0]:.4f}, {sd[1]:.4f}): {abs(a / b - 1):.2e}; "
+          f"bound {abs(ba / bb - 1):.2e}")
     assert abs(a / b - 1) < 0.005
     assert abs(ba / bb - 1) < 0.01
 
