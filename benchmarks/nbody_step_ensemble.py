@@ -85,8 +85,8 @@ def main(argv=None):
             print(json.dumps({k: v for k, v in row.items() if k != "m_lr_history"}), flush=True)
             rows = json.load(open(RESULTS)) if os.path.exists(RESULTS) else []
             rows.append(row)
-            with open(RESULTS, "w") as f:
-                json.dump(rows, f, indent=0)
+            with open(RESULTS, "w") as f:  # one row per line
+                f.write("[\n" + ",\n".join(json.dumps(r, separators=(",", ":")) for r in rows) + "\n]\n")
     return 0
 
 
