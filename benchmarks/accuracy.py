@@ -1,4 +1,4 @@
-"""Driver of the accuracy-cost harness (pyrotsph.accuracy, issue 10) on the two scenes of
+"""Driver of the accuracy-cost harness (pyrotsph.studies.accuracy, issue 10) on the two scenes of
 docs/accuracy.md, at the reduced resolution today's budget allows:
 
     .venv/bin/python benchmarks/accuracy.py default  [--jobs 2 --wrap /work/wt/run1] [--knobs ...]
@@ -44,7 +44,7 @@ SCENES = {
 
 
 def _toml(d):
-    from pyrotsph.campaign import _toml_value
+    from pyrotsph.studies.campaign import _toml_value
 
     lines = [f"name = {_toml_value(d['name'])}"]
     for sec, tab in d.items():
@@ -66,7 +66,7 @@ def main(argv=None):
     ap.add_argument("--labels")
     ap.add_argument("--still-reference-only", action="store_true")
     args = ap.parse_args(argv)
-    from pyrotsph.accuracy import main as accuracy_main
+    from pyrotsph.studies.accuracy import main as accuracy_main
 
     cfg = SCENES[args.scene]
     out = os.path.join(REPO, "out", "accuracy", args.scene)

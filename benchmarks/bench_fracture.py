@@ -51,7 +51,7 @@ import numpy as np
 from mpi4py import MPI
 import pyrotsph
 from pyrotsph.particles import sphere
-from pyrotsph.sph import setup_sph, gather
+from pyrotsph.engine.sph_setup import setup_sph, gather
 n, steps, case, frac, data = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4] == "yes", sys.argv[5]
 R = 5000.0
 p = sphere(R, n, 2700.0)

@@ -33,7 +33,7 @@ G, RHO, R = 6.674e-11, 2700.0, 1000.0
 
 
 def scene(n, spread, seed=4):
-    from pyrotsph.handoff import handoff
+    from pyrotsph.phases.handoff import handoff
 
     g = (np.arange(n) - (n - 1) / 2) * (2 * R / n)
     x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
@@ -77,9 +77,9 @@ def main():
     ap.add_argument("--t", type=float, default=1500.0)
     ap.add_argument("--spread", type=float, default=0.6)
     a = ap.parse_args()
-    from pyrotsph.aggregates import aggregates
-    from pyrotsph.granular import run_granular
-    from pyrotsph.nbody import run_reaccumulation
+    from pyrotsph.family.aggregates import aggregates
+    from pyrotsph.phases.granular import run_granular
+    from pyrotsph.phases.nbody import run_reaccumulation
 
     s, v_esc = scene(a.n, a.spread)
     out = {"n_spheres": len(s), "t_sim_s": a.t, "v_esc_m_s": v_esc, "ranks": 1, "machine": platform.node(),
@@ -89,7 +89,7 @@ def main():
     w_hard = time.perf_counter() - t0
     f = hard.spheres.take(slice(None))
     allh = [f] + ([hard.escaped.spheres()] if len(hard.escaped) else [])
-    from pyrotsph import analysis
+    from pyrotsph.family import analysis
 
     m = np.concatenate([p.m for p in allh])
     fr = analysis.fragments(m, np.concatenate([p.x for p in allh]), np.concatenate([p.v for p in allh]),
@@ -121,7 +121,7 @@ def main():
 
 
 def _join(parts):
-    from pyrotsph.handoff import Spheres
+    from pyrotsph.phases.handoff import Spheres
 
     c = lambda k: np.concatenate([getattr(p, k) for p in parts])
     return Spheres(x=c("x"), v=c("v"), m=c("m"), r=c("r"), omega=c("omega"), id=np.arange(1, len(c("m")) + 1))

@@ -37,7 +37,7 @@ G, R_T = 6.674e-11, 5000.0
 
 def read_nbody_data(path):
     """Spheres from a write_nbody_data file (Atoms: id type diameter density x y z; Velocities)."""
-    from pyrotsph.handoff import Spheres
+    from pyrotsph.phases.handoff import Spheres
 
     lines = open(path).read().split("\n")
     ia, iv = lines.index("Atoms # sphere"), lines.index("Velocities")
@@ -63,10 +63,10 @@ def main():
     from mpi4py import MPI
 
     from bench_granular import _join, lr_png
-    from pyrotsph import analysis
-    from pyrotsph.aggregates import aggregates
-    from pyrotsph.granular import design, run_granular, separate
-    from pyrotsph.nbody import run_reaccumulation
+    from pyrotsph.family import analysis
+    from pyrotsph.family.aggregates import aggregates
+    from pyrotsph.phases.granular import design, run_granular, separate
+    from pyrotsph.phases.nbody import run_reaccumulation
     from pyrotsph.scene import Granular, Reaccumulation
 
     rank = MPI.COMM_WORLD.rank
@@ -107,7 +107,7 @@ def main():
     out["hard"] = {"wall_s": w_hard, "lammps_wall_s": hard.wall, "steps": hard.steps, **bodies_summary(fr, s.mass),
                    "lr_axis_ratios": [1.0, 1.0], "lr_shape": "a sphere (mergers are spheres)",
                    "escaped": len(hard.escaped), "counters": hard.counters,
-                   "as_aggregates": {"note": "the same spheres grouped by contact (pyrotsph.aggregates): the "
+                   "as_aggregates": {"note": "the same spheres grouped by contact (pyrotsph.family.aggregates): the "
                                              "cluster of spheres not yet merged into the largest one",
                                      "lr_mass_fraction": ah.mass[0] / s.mass, "lr_members": int(ah.n_members[0]),
                                      "lr_period_h": 2 * math.pi / wa / 3600 if wa else None,

@@ -29,9 +29,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 import pyrotsph  # noqa: E402
-from pyrotsph.lmp import path_arg  # noqa: E402
+from pyrotsph.engine.lmp import path_arg  # noqa: E402
 from pyrotsph.particles import sphere  # noqa: E402
-from pyrotsph.sph import gather  # noqa: E402
+from pyrotsph.engine.sph_setup import gather  # noqa: E402
 
 RADIUS, RHO = 5000.0, 2700.0
 

@@ -1,7 +1,7 @@
 """Benchmark of the reaccumulation phase as it runs after a hand-off: a synthetic hand-off of
-~20k spheres (pyrotsph.nbody.fragment_cloud: a 10 km basalt body of overlapping spheres spinning
+~20k spheres (pyrotsph.phases.nbody.fragment_cloud: a 10 km basalt body of overlapping spheres spinning
 with P = 3 h, plus 15% ejecta in a cone with speeds from 0.3 v_esc to 2 km/s, dN/dv ~ v^-2.5)
-run for 5 simulated days with the defaults of pyrotsph.nbody.run_reaccumulation (the method's
+run for 5 simulated days with the defaults of pyrotsph.phases.nbody.run_reaccumulation (the method's
 overlap rule with f_v = 4, step 0.2 sqrt(r/|a|) <= 10 s, swept-path collision search, tree
 gravity theta 0.5 quadrupole, early removal of receding unbound spheres) on 2 MPI ranks.
 
@@ -33,7 +33,7 @@ def worker(n, days, wall_limit, out, dt_max=10.0):
     import numpy as np
     from mpi4py import MPI
 
-    from pyrotsph.nbody import fragment_cloud, run_reaccumulation
+    from pyrotsph.phases.nbody import fragment_cloud, run_reaccumulation
 
     comm = MPI.COMM_WORLD
     s = fragment_cloud(n, 5000.0, period_h=3.0, seed=1)
@@ -55,7 +55,7 @@ def worker(n, days, wall_limit, out, dt_max=10.0):
                                  checkpoint=ck, checkpoint_every=30.0, resume=False)
         done = True
     except Stop:
-        from pyrotsph.nbody import _read_npz
+        from pyrotsph.phases.nbody import _read_npz
 
         done = False
         res = None
@@ -114,7 +114,7 @@ def main():
             recs.append(json.load(f))
         os.remove(out)
         print(json.dumps(recs[-1], indent=1), flush=True)
-    res = dict(benchmark="N-body phase of a synthetic 20k-sphere hand-off (pyrotsph.nbody.run_reaccumulation)",
+    res = dict(benchmark="N-body phase of a synthetic 20k-sphere hand-off (pyrotsph.phases.nbody.run_reaccumulation)",
                machine=platform.node(), cpus=os.cpu_count(), date=time.strftime("%Y-%m-%d %H:%M"),
                load_average=os.getloadavg(), goal="5 simulated days in <= 300 s wall on 2 ranks", run=recs[0])
     if args.halve:

@@ -1,6 +1,6 @@
 """Benchmark of the reaccumulation phase: throughput (particle-steps per second) of a cold-cloud
 collapse with Barnes-Hut gravity (fix rotsph/gravity, soften sphere) and merging
-(fix rotsph/merge), run by pyrotsph.nbody.run_reaccumulation, at ~10^4 and ~5x10^4 spheres on 1
+(fix rotsph/merge), run by pyrotsph.phases.nbody.run_reaccumulation, at ~10^4 and ~5x10^4 spheres on 1
 and 2 MPI ranks.
 
     python benchmarks/bench_nbody_throughput.py [--sizes 10000 50000] [--ranks 1 2] [--t-frac 0.4]
@@ -41,7 +41,7 @@ FILL = 0.1
 def worker(n, order, t_frac, out):
     from mpi4py import MPI
 
-    from pyrotsph.nbody import cold_cloud, run_reaccumulation
+    from pyrotsph.phases.nbody import cold_cloud, run_reaccumulation
 
     Rc = R * (n / FILL) ** (1 / 3)
     s = cold_cloud(n, Rc, R, RHO, seed=1)
@@ -90,7 +90,7 @@ def main():
                       f"{rec['particle_steps_per_s']:.3g} particle-steps/s (LAMMPS {rec['lammps_wall_s']:.1f} s, "
                       f"driver {rec['driver_wall_s']:.1f} s)", flush=True)
                 runs.append(rec)
-    res = dict(benchmark="cold-cloud collapse, tree gravity + merging (pyrotsph.nbody.run_reaccumulation)",
+    res = dict(benchmark="cold-cloud collapse, tree gravity + merging (pyrotsph.phases.nbody.run_reaccumulation)",
                machine=platform.node(), cpus=os.cpu_count(), date=time.strftime("%Y-%m-%d %H:%M"),
                scene=dict(sphere_radius_m=R, density=RHO, filling_factor=FILL, seed=1),
                anchor="REBOUND, 1 thread, theta 0.5 monopole: ~1e5 particle-steps/s at 10k, 7e4 at 50k",

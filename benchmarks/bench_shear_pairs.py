@@ -41,7 +41,7 @@ def scene(damaged):
 
 def measure(p, shear_pairs, nstep, tmp):
     import pyrotsph
-    from pyrotsph.sph import setup_sph
+    from pyrotsph.engine.sph_setup import setup_sph
 
     lmp = pyrotsph.new_lammps()
     try:

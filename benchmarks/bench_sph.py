@@ -19,7 +19,7 @@ import numpy as np
 from mpi4py import MPI
 import pyrotsph
 from pyrotsph.particles import sphere
-from pyrotsph.sph import setup_sph
+from pyrotsph.engine.sph_setup import setup_sph
 n, steps, variant, data = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 variants = {
     "full": {},

@@ -24,8 +24,8 @@ import sys
 
 import numpy as np
 
-from pyrotsph import analysis
-from pyrotsph.campaign import read_table
+from pyrotsph.family import analysis
+from pyrotsph.studies.campaign import read_table
 
 
 def _f(x):

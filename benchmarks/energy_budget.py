@@ -18,9 +18,9 @@ import time
 import numpy as np
 
 from pyrotsph import budgets
-from pyrotsph.fragment import run_fragmentation
-from pyrotsph.output import read_diagnostics
-from pyrotsph.plots import write_energy_plot
+from pyrotsph.phases.fragment import run_fragmentation
+from pyrotsph.engine.sph_output import read_diagnostics
+from pyrotsph.family.plots import write_energy_plot
 from pyrotsph.scene import scene_from_dict
 
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -9,9 +9,9 @@ import sys
 from dataclasses import replace
 
 from pyrotsph import budgets
-from pyrotsph.fragment import run_fragmentation
-from pyrotsph.output import read_diagnostics
-from pyrotsph.plots import write_energy_plot
+from pyrotsph.phases.fragment import run_fragmentation
+from pyrotsph.engine.sph_output import read_diagnostics
+from pyrotsph.family.plots import write_energy_plot
 from pyrotsph.scene import load_scene
 
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -1,5 +1,5 @@
 """Step convergence of the N-body phase as an ensemble (issue 8): the paper scene's real 10k hand-off
-(tests/data/paper10k_handoff.npz; see tests/test_nbody_step.py) run for T seconds at the step cap
+(tests/data/paper10k_handoff.npz; see tests/phases/test_nbody_step.py) run for T seconds at the step cap
 dt_max = 10 s and 5 s (dt_factor scaled with it, so the whole step is halved), unperturbed (seed 0)
 and with every position moved by 1e-6 m rms (seeds 1..K; --perturb sets it), so that the effect of the step can be told
 from the chaos of an N-body system with merging.
@@ -26,7 +26,7 @@ R_TARGET = 5000.0  # [m]
 
 
 def handoff(perturb: float, seed: int):
-    from pyrotsph.handoff import Spheres
+    from pyrotsph.phases.handoff import Spheres
 
     d = np.load(os.path.join(HERE, "..", "tests", "data", "paper10k_handoff.npz"))
     x = d["x"].astype(float)
@@ -37,7 +37,7 @@ def handoff(perturb: float, seed: int):
 
 
 def one(dt_max: float, T: float, seed: int, perturb: float = 1e-6) -> dict:
-    from pyrotsph.nbody import run_reaccumulation
+    from pyrotsph.phases.nbody import run_reaccumulation
 
     p = perturb if seed > 0 else 0.0
     s = handoff(p, seed)

@@ -1,4 +1,4 @@
-"""Step-convergence study of the N-body phase: one run of pyrotsph.nbody.run_reaccumulation from a
+"""Step-convergence study of the N-body phase: one run of pyrotsph.phases.nbody.run_reaccumulation from a
 hand-off (the synthetic 20k `fragment_cloud`, P = 3 h; `paper10k`, the real 10k hand-off of the
 paper scene in tests/data (float32-rounded); or a LAMMPS data file of a hand-off written by
 `pyrotsph run`, <out>/nbody/nbody_start.data), with the step cap dt_max (dt_factor scaled with it, so the whole step
@@ -20,7 +20,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def read_nbody_data(path):
-    from pyrotsph.handoff import Spheres
+    from pyrotsph.phases.handoff import Spheres
 
     with open(path) as f:
         lines = f.read().splitlines()
@@ -48,8 +48,8 @@ def main():
     a = ap.parse_args()
     from mpi4py import MPI
 
-    from pyrotsph.handoff import Spheres
-    from pyrotsph.nbody import fragment_cloud, run_reaccumulation
+    from pyrotsph.phases.handoff import Spheres
+    from pyrotsph.phases.nbody import fragment_cloud, run_reaccumulation
 
     if a.scene == "synthetic":
         s = fragment_cloud(a.n, 5000.0, period_h=3.0, seed=1)

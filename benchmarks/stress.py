@@ -1,5 +1,5 @@
 """Stress suite for numerical stability: scenes at the edges, each run through the ordinary
-pipeline (scene_from_dict -> pyrotsph.fragment.run_fragmentation: stabilisation + the
+pipeline (scene_from_dict -> pyrotsph.phases.fragment.run_fragmentation: stabilisation + the
 fragmentation phase) in its own MPI subprocess, so that a crash of one case is recorded and the
 others still run.
 
@@ -155,10 +155,10 @@ def mass_budget(state0: dict, state1: dict, escaped: list[dict]) -> float:
 
 
 def measure(r) -> dict:
-    """All measures of a finished pyrotsph.fragment.FragmentationResult."""
+    """All measures of a finished pyrotsph.phases.fragment.FragmentationResult."""
     import numpy as np
 
-    from pyrotsph.output import read_diagnostics, read_snapshot
+    from pyrotsph.engine.sph_output import read_diagnostics, read_snapshot
 
     diag = read_diagnostics(r.results_file)
     s0 = read_snapshot(r.results_file, 0)
@@ -192,7 +192,7 @@ def run_case_here(d: dict) -> dict:
     import traceback
     from dataclasses import replace
 
-    from pyrotsph.fragment import run_fragmentation
+    from pyrotsph.phases.fragment import run_fragmentation
     from pyrotsph.scene import scene_from_dict
 
     t0 = time.perf_counter()

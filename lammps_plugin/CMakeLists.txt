@@ -19,10 +19,20 @@ if(NOT _rc2 EQUAL 0 OR NOT EXISTS "${MPICH_INCLUDE}/mpi.h")
 endif()
 message(STATUS "pyrotsph: LAMMPS headers in ${LAMMPS_PY_DIR}/include/lammps, MPI headers in ${MPICH_INCLUDE}")
 
+# Sources grouped like LAMMPS packages: src/ (registration, per-atom state, tensors), src/sph/
+# (SPH derivatives, material, fracture, integration), src/gravity/, src/rotation/ (co-rotating
+# frame, stabilisation), src/nbody/ (hard-sphere reaccumulation). Headers are included by name.
+set(PYROTSPH_PACKAGES sph gravity rotation nbody)
 file(GLOB PYROTSPH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+set(PYROTSPH_INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/src)
+foreach(pkg ${PYROTSPH_PACKAGES})
+  file(GLOB _pkg_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/${pkg}/*.cpp)
+  list(APPEND PYROTSPH_SOURCES ${_pkg_sources})
+  list(APPEND PYROTSPH_INCLUDES ${CMAKE_CURRENT_SOURCE_DIR}/src/${pkg})
+endforeach()
 add_library(pyrotsphplugin MODULE ${PYROTSPH_SOURCES})
 set_target_properties(pyrotsphplugin PROPERTIES PREFIX "" SUFFIX ".so" CXX_STANDARD 17 CXX_STANDARD_REQUIRED ON)
-target_include_directories(pyrotsphplugin PRIVATE ${LAMMPS_PY_DIR}/include/lammps ${MPICH_INCLUDE} ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_include_directories(pyrotsphplugin PRIVATE ${LAMMPS_PY_DIR}/include/lammps ${MPICH_INCLUDE} ${PYROTSPH_INCLUDES})
 target_compile_definitions(pyrotsphplugin PRIVATE LAMMPS_SMALLBIG)
 # MPI symbols come from the libmpi that liblammps already loaded into the process.
 target_compile_options(pyrotsphplugin PRIVATE -O3 -fno-math-errno -Wall -Wno-unused-parameter)

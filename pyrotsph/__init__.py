@@ -3,10 +3,12 @@
 The physics runs in LAMMPS through the pyrotsph plugin (styles ``rotsph/...``); this package
 sets LAMMPS up, describes scenes and analyses results.
 """
-from ._mpi import preload_mpi
-from ._plugin import plugin_dir, plugin_path
+from . import _compat
+from .engine._mpi import preload_mpi
+from .engine._plugin import plugin_dir, plugin_path
 
 preload_mpi()
+_compat.install()
 
 __version__ = "0.1.0"
 
@@ -18,6 +20,6 @@ def new_lammps(*, log=None, screen=False, comm=None, args=()):
 
     Parameters: ``log`` file path or None (no log file); ``screen`` echo LAMMPS output.
     """
-    from .lmp import new_lammps as _new
+    from .engine.lmp import new_lammps as _new
 
     return _new(log=log, screen=screen, comm=comm, args=args)

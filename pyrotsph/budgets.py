@@ -5,7 +5,7 @@ kg m^2/s, angular momentum about the origin of the inertial frame).
 
     row = budgets.totals(live, budgets.removed_totals(run.escaped))
     err = budgets.phase_errors(read_diagnostics("out/fragmentation.h5"))
-    d["conservation"] = budgets.summary("out/fragmentation.h5", sph, handoff, nbody_result)
+    d["conservation"] = budgets.summary(read_diagnostics("out/fragmentation.h5"), sph, handoff, nbody_result)
 
 A particle removed at 6 target radii takes its kinetic and internal energy, momentum and angular
 momentum with it, and also its gravitational potential energy with respect to everything left
@@ -178,14 +178,11 @@ def summary(diag, sph: dict | None = None, handoff=None, nbody=None, *, threshol
     """The ``conservation`` block of summary.json: the largest energy, momentum and angular
     momentum errors of each phase (fragmentation: live + removed; hand-off; reaccumulation).
 
-    diag: the fragmentation diagnostics (dict of arrays, or the path of fragmentation.h5);
+    diag: the fragmentation diagnostics (dict of arrays, as
+    :func:`pyrotsph.engine.sph_output.read_diagnostics` returns them);
     sph: the SPH state handed off (x, v, m, e; removed particles included); handoff: the
-    :class:`pyrotsph.handoff.Handoff`; nbody: the ReaccumulationResult. warn(msg) is called for
+    :class:`pyrotsph.phases.handoff.Handoff`; nbody: the ReaccumulationResult. warn(msg) is called for
     every error above ``threshold``."""
-    if isinstance(diag, (str, bytes)) or hasattr(diag, "__fspath__"):
-        from .output import read_diagnostics
-
-        diag = read_diagnostics(diag)
     out = {"fragmentation": phase_errors(diag),
            "fragmentation_without_removed": {"energy": phase_errors(diag, removed=False)["energy"]},
            "threshold": threshold}

@@ -41,7 +41,7 @@ def cmd_check(scene, args) -> int:
 
 
 def cmd_stabilize(scene, args) -> int:
-    from .stabilize import stabilized_target
+    from .phases.stabilize import stabilized_target
 
     _, info = stabilized_target(scene, workdir=os.path.expanduser(scene.output.dir), progress=not args.no_progress,
                                 resume=not args.fresh)
@@ -50,7 +50,7 @@ def cmd_stabilize(scene, args) -> int:
 
 
 def cmd_fragment(scene, args) -> int:
-    from .fragment import run_fragmentation
+    from .phases.fragment import run_fragmentation
 
     r = run_fragmentation(scene, progress=not args.no_progress, resume=not args.fresh)
     _print(f"results {'exist' if r.already_done else 'written'}: {r.results_file}"
@@ -172,11 +172,11 @@ def _abort(code):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["campaign"]:  # its own options (docs/campaigns.md)
-        from .campaign import main as campaign_main
+        from .studies.campaign import main as campaign_main
 
         return campaign_main(argv[1:])
     if argv[:1] == ["accuracy"]:  # its own options (docs/accuracy.md)
-        from .accuracy import main as accuracy_main
+        from .studies.accuracy import main as accuracy_main
 
         return accuracy_main(argv[1:])
     args = _parser().parse_args(argv)  # argparse itself exits with 2 on bad arguments
@@ -195,7 +195,7 @@ def _unlock_output():
 
 def _dispatch(args):
     from .scene import SceneError
-    from .sphrun import LammpsRunError
+    from .engine.sph_run import LammpsRunError
 
     try:
         what = args.scene if args.command in NO_SCENE else _load(args)

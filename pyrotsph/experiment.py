@@ -17,12 +17,15 @@ import time
 
 import numpy as np
 
-from . import analysis, budgets, physics, results
-from .handoff import handoff
-from .nbody import Escaped, run_reaccumulation
-from .plots import write_plots
-from .fragment import run_fragmentation
-from .sphrun import _comm, _log
+from .family import analysis
+from . import budgets, physics
+from .phases import end_state
+from .phases.handoff import handoff
+from .phases.nbody import Escaped, run_reaccumulation
+from .family.plots import write_plots
+from .phases.fragment import run_fragmentation
+from .engine.sph_output import read_diagnostics
+from .engine.sph_run import _comm, _log
 from .scene import Scene
 
 
@@ -40,7 +43,7 @@ def _sph_all(frag) -> dict:
 def run_experiment(scene: Scene, *, progress=True, resume=True, stationary_reference=False) -> dict:
     """Run the whole chain; returns the summary dict (also written to summary.json).
 
-    resume: reuse what exists for this scene (same :func:`pyrotsph.results.scene_key`) in
+    resume: reuse what exists for this scene (same :func:`pyrotsph.phases.end_state.scene_key`) in
     output.dir: a summary.json is returned as it is; a reaccumulated.h5 (the N-body end state)
     is analysed without simulating again; otherwise the SPH phases resume from their checkpoint.
     resume=False (``--fresh``) recomputes everything.
@@ -54,16 +57,16 @@ def run_experiment(scene: Scene, *, progress=True, resume=True, stationary_refer
         d = run_experiment(scene, progress=progress, resume=resume)
         return _with_reference(d, d_ref, os.path.expanduser(scene.output.dir))
     out = os.path.expanduser(scene.output.dir)
-    key = results.scene_key(scene)
+    key = end_state.scene_key(scene)
     if resume:
         old = _existing_summary(out, key)
         if old is not None:
             _log(f"results for this scene exist: {os.path.join(out, 'summary.json')} (--fresh recomputes "
                  f"everything; 'pyrotsph analyse {out}' redoes the analysis)")
             return old
-        state = results.load(os.path.join(out, results.FILENAME), key)
+        state = end_state.load(os.path.join(out, end_state.FILENAME), key)
         if state is not None:
-            _log(f"the N-body end state of this scene is in {os.path.join(out, results.FILENAME)}: "
+            _log(f"the N-body end state of this scene is in {os.path.join(out, end_state.FILENAME)}: "
                  "analysis only, no new simulation")
             return analyse_state(scene, state)
     return analyse_state(scene, simulate(scene, progress=progress, resume=resume))
@@ -119,7 +122,7 @@ def _with_reference(d, d_ref, out):
     return d
 
 
-def simulate(scene: Scene, *, progress=True, resume=True) -> results.Reaccumulated:
+def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumulated:
     """Stabilise, fragment, hand off and reaccumulate; writes <output.dir>/reaccumulated.h5
     (before any analysis) and returns its contents."""
     comm = _comm()
@@ -140,14 +143,14 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> results.Reaccumulat
     _log(f"hand-off at t = {scene.numerics.end_time:g} s: {len(spheres)} spheres "
          f"({ho.removed.count} vaporised particles removed, {ho.removed.mass:.4g} kg recorded)")
     if re.enabled and re.contacts == "granular":
-        from .granular import run_granular
+        from .phases.granular import run_granular
 
         gr = re.granular
         _log("reaccumulation: granular contacts (pair granular %s, mindlin, rolling sds), %s" % (
             f"jkr cohesion {gr.cohesion:g} J/m^2" if gr.cohesion > 0 else "hertz/material",
             f"merging (f_v {re.merge_speed_factor:g}, f_w {re.merge_spin_factor:g}, overlaps {re.overlap})"
             if gr.merge else "no merging"))
-        from .nbody import default_length
+        from .phases.nbody import default_length
 
         t_gr = re.end_time if re.end_time is not None else default_length(spheres)
         res = run_granular(spheres, t_gr, granular=gr, theta=re.theta,
@@ -175,16 +178,16 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> results.Reaccumulat
         _log("reaccumulation: off (reaccumulation.enabled = false); the fragments are the hand-off spheres")
         nb = dict(spheres=spheres, escaped=Escaped(), counters={}, t=0.0, steps=0, chunks=0,
                   mass_initial=spheres.mass)
-    state = results.Reaccumulated(
-        scene=scene.to_dict(), scene_key=results.scene_key(scene), nbody_ran=bool(re.enabled),
+    state = end_state.Reaccumulated(
+        scene=scene.to_dict(), scene_key=end_state.scene_key(scene), nbody_ran=bool(re.enabled),
         wall_nbody=time.perf_counter() - t1, sph_mass=ho.mass_sph, handoff_time=scene.numerics.end_time,
         handoff={"spheres": len(spheres), "mass": spheres.mass, "momentum": spheres.momentum,
                  "angular_momentum": spheres.angular_momentum()},
         removed=ho.removed, wall_sph=t_frag, stabilization_cached=bool(frag.stabilization.get("cached")),
-        conservation=budgets.summary(frag.results_file, sph, ho, res if re.enabled else None, warn=_log), **nb)
-    path = os.path.join(out, results.FILENAME)
+        conservation=budgets.summary(read_diagnostics(frag.results_file), sph, ho, res if re.enabled else None, warn=_log), **nb)
+    path = os.path.join(out, end_state.FILENAME)
     if comm.rank == 0:
-        results.save(path, state)
+        end_state.save(path, state)
     comm.Barrier()
     _log(f"N-body end state saved: {path}")
     return state
@@ -197,19 +200,19 @@ def analyse(out_dir) -> dict:
     out = os.path.expanduser(os.fspath(out_dir))
 
     def one(folder):
-        path = os.path.join(folder, results.FILENAME)
-        state = results.load(path)
+        path = os.path.join(folder, end_state.FILENAME)
+        state = end_state.load(path)
         if state is None:
             raise FileNotFoundError(f"{path}: no such file (run the simulation first: pyrotsph run SCENE)")
-        return analyse_state(results.scene_from_saved(state.scene, folder), state)
+        return analyse_state(end_state.scene_from_saved(state.scene, folder), state)
 
     d = one(out)
-    if os.path.exists(os.path.join(out, "stationary", results.FILENAME)):
+    if os.path.exists(os.path.join(out, "stationary", end_state.FILENAME)):
         d = _with_reference(d, one(os.path.join(out, "stationary")), out)
     return d
 
 
-def analyse_state(scene: Scene, st: results.Reaccumulated) -> dict:
+def analyse_state(scene: Scene, st: end_state.Reaccumulated) -> dict:
     """The family analysis of a simulated run (``st``, e.g. from reaccumulated.h5): writes
     summary.json, family.h5 and the plots in scene.output.dir and returns the summary dict.
     Never runs a simulation; an undefined quantity is null with its reason in "undefined"."""
@@ -218,7 +221,7 @@ def analyse_state(scene: Scene, st: results.Reaccumulated) -> dict:
         return _analyse(scene, st, out)
     except Exception as e:
         _log(f"the analysis failed ({type(e).__name__}: {e}); the simulation is safe in "
-             f"{os.path.join(out, results.FILENAME)}: 'pyrotsph analyse {out}' redoes the analysis")
+             f"{os.path.join(out, end_state.FILENAME)}: 'pyrotsph analyse {out}' redoes the analysis")
         raise
 
 
@@ -235,8 +238,8 @@ def _analyse(scene, st, out):
     r = np.concatenate([p.r for p in parts])
     w = np.concatenate([p.omega for p in parts])
     granular = scene.reaccumulation.contacts == "granular"
-    if granular:  # bodies: aggregates of touching spheres (pyrotsph.aggregates)
-        from .aggregates import aggregates
+    if granular:  # bodies: aggregates of touching spheres (pyrotsph.family.aggregates)
+        from .family.aggregates import aggregates
 
         agg, frags = aggregates(m, x, v, r, w)
     else:
@@ -329,4 +332,4 @@ def _write_family(path, frags, d):
 
 
 def _dumps(d, **kw):
-    return json.dumps(analysis._jsonable(d), default=results._json_default, allow_nan=False, **kw)
+    return json.dumps(analysis._jsonable(d), default=end_state._json_default, allow_nan=False, **kw)

@@ -1,7 +1,7 @@
 """A scene: the small declarative description of an impact experiment (TOML or Python).
 
 Everything is validated here, in one place, with errors that name the field and the allowed
-range; :mod:`pyrotsph.commands` turns a validated scene into LAMMPS commands. Units are SI,
+range; :mod:`pyrotsph.engine.commands` turns a validated scene into LAMMPS commands. Units are SI,
 except where a field name says otherwise (``period_h`` in hours, ``angle_deg`` in degrees).
 
     scene = load_scene("inputs/default.toml")

@@ -6,6 +6,14 @@ import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+# The suite mirrors the package (tests/sph, gravity, phases, family, studies); a few test
+# modules share set-up helpers across folders (e.g. test_phases.small_scene,
+# test_gravity.spline_phi), so every folder is importable whatever order pytest collects in.
+for _sub in ("sph", "gravity", "phases", "family", "studies"):
+    _p = os.path.join(REPO, "tests", _sub)
+    if _p not in sys.path:
+        sys.path.append(_p)
+
 
 @pytest.fixture
 def lmp():

@@ -11,7 +11,7 @@ import pytest
 
 from pyrotsph import physics
 from pyrotsph.cli import main
-from pyrotsph.output import read_diagnostics
+from pyrotsph.engine.sph_output import read_diagnostics
 
 SCENE = """
 name = "cli"

@@ -11,7 +11,8 @@ import h5py
 import numpy as np
 import pytest
 
-from pyrotsph import analysis, cli, experiment
+from pyrotsph import cli, experiment
+from pyrotsph.family import analysis
 from pyrotsph.experiment import run_experiment
 from pyrotsph.scene import load_scene, scene_from_dict
 

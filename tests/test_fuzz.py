@@ -2,7 +2,7 @@
 
 * random scene dictionaries (wrong types, out of range, unknown keys, odd strings, huge and
   tiny numbers, NaN/inf) -> a valid scene or a SceneError naming the field, nothing else;
-* random argument lists for each LAMMPS style of ours, run in subprocesses (tests/fuzz_lammps.py)
+* random argument lists for each LAMMPS style of ours, run in subprocesses (tests/scripts/fuzz_lammps.py)
   with a timeout -> accepted (and `run 0` survives) or a LAMMPS error, never a segfault or a hang;
 * random bytes and truncated files as data files, checkpoints and caches -> clear errors.
 
@@ -21,8 +21,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 
 from pyrotsph.scene import _SECTIONS, SceneError, scene_from_dict
+from conftest import REPO
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = os.path.join(REPO, "tests", "scripts")  # the helper scripts run under mpirun
 FULL = os.environ.get("PYROTSPH_FUZZ") == "1"
 N_SCENES = 1000 if FULL else 150
 N_ARGS = 300 if FULL else 25
@@ -140,7 +141,7 @@ STYLES = {  # (command prefix, keywords of the style, base set-up)
 
 
 def base_commands(kind, datafile):
-    from pyrotsph import commands
+    from pyrotsph.engine import commands
 
     setup = commands.setup(datafile, skin=5.0, flaws=False)
     sph = setup + ["pair_style rotsph/solid fracture yes", "pair_coeff * * basalt"]
@@ -245,8 +246,8 @@ def test_bad_checkpoints_and_caches_are_refused_cleanly(tmp_path, kind, capsys):
     """load_checkpoint and the cache reader on damaged files: None and the file moved aside
     (with a message naming it), or -- for flips that missed the data (the state is checksummed)
     -- the saved state itself; never an exception."""
-    from pyrotsph.checkpoint import load_checkpoint, read_collectively, save_checkpoint
-    from pyrotsph.stabilize import _read_cache
+    from pyrotsph.engine.checkpoint import load_checkpoint, read_collectively, save_checkpoint
+    from pyrotsph.phases.stabilize import _read_cache
 
     rng = np.random.default_rng({"random": 1, "truncated": 2, "flipped": 3}[kind])
     st = {"id": np.arange(1, 51), "type": np.ones(50, int), "x": rng.normal(size=(50, 3)), "v": np.zeros((50, 3)),
@@ -278,7 +279,7 @@ def test_bad_checkpoints_and_caches_are_refused_cleanly(tmp_path, kind, capsys):
 
 @pytest.mark.parametrize("kind", ["random", "truncated", "flipped"])
 def test_bad_data_files_give_a_lammps_error(tmp_path, kind):
-    from pyrotsph import commands
+    from pyrotsph.engine import commands
     from pyrotsph.particles import sphere, write_data
 
     rng = np.random.default_rng(7)

@@ -6,7 +6,8 @@ import os
 import pytest
 
 from conftest import REPO
-from pyrotsph import commands, physics
+from pyrotsph import physics
+from pyrotsph.engine import commands
 from pyrotsph.scene import Scene, SceneError, load_scene, scene_from_dict
 
 BAD = [

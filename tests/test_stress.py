@@ -19,8 +19,9 @@ import sys
 
 import pytest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "benchmarks"))
+from conftest import REPO
+
+sys.path.insert(0, os.path.join(REPO, "benchmarks"))
 import stress  # noqa: E402
 
 N = 250  # target particles

@@ -1,0 +1,259 @@
+"""One SPH phase in a LAMMPS instance (:class:`SPHRun`), and what every SPH phase shares: the
+MPI communicator, the log, the progress bar and the per-atom state that snapshots and
+checkpoints keep. Runs SPMD under MPI: every rank executes the same code, rank 0 writes.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .. import budgets
+from . import commands
+from ..frames import to_inertial
+from .lmp import integer, num
+from ..particles import Particles, write_data
+from ..scene import Scene
+from .sph_setup import gather
+
+#: per-atom quantities kept in snapshots/checkpoints: (name in the state dict, LAMMPS name)
+STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass", "rmass"),
+                ("h", "radius"), ("rho", "d_rho"), ("e", "d_e"), ("S", "d2_S"), ("D", "d_D"),
+                ("p", "d_p"))
+CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
+
+
+def _comm():
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+def _log(msg):
+    if _comm().rank == 0:
+        print(f"[pyrotsph] {msg}", flush=True)
+
+
+def physics_summary(scene: Scene, phase: str) -> str:
+    """What runs in this phase, and what does not (printed to the log)."""
+    n = scene.numerics
+    on = lambda b: "on" if b else "off"
+    frac = n.fracture and n.strength and phase == "fragmentation"
+    return (f"{phase}: strength {on(n.strength)}, fracture {on(frac)}, gravity {on(n.gravity)}"
+            f"{' (theta %g, order %d)' % (n.theta, n.gravity_order) if n.gravity else ''}, "
+            f"correction tensor {on(n.correction)}, AV {on(n.av_alpha or n.av_beta)}, "
+            f"Balsara {on(n.balsara)}, artificial stress {on(n.astress > 0)}, "
+            f"frame {scene.target.frame}, stabilisation damping {on(phase == 'stabilization')}")
+
+
+# ---------------------------------------------------------------------------------------------
+class SPHRun:
+    """One SPH phase in a LAMMPS instance (target type 1, impactor type 2)."""
+
+    def __init__(self, scene: Scene, p: Particles, *, phase: str, workdir: str, box_half: float,
+                 time: float = 0.0, step: int = 0, restore: dict | None = None):
+        """box_half [m]: the box is at least [-box_half, box_half]^3 and always holds every
+        particle (with a margin), so a run restarted from any saved state reads its data file.
+        time [s], step: where a resumed run continues (the diagnostics' series goes on).
+        restore: {LAMMPS per-atom name: values in p's order} set after the set-up (state that a
+        data file does not carry, e.g. d_D13 of a checkpoint)."""
+        from .lmp import new_lammps
+
+        self.scene, self.phase = scene, phase
+        self.comm = _comm()
+        os.makedirs(workdir, exist_ok=True) if self.comm.rank == 0 else None
+        self.comm.Barrier()
+        self.datafile = os.path.join(workdir, f"{phase}.data")
+        self.logfile = os.path.join(workdir, f"{phase}.log")
+        if self.comm.rank == 0:
+            write_data(self.datafile, p, *_box(p, box_half), ntypes=2)
+        self.comm.Barrier()
+        self.lmp = _Checked(new_lammps(log=self.logfile if self.comm.rank == 0 else None), self.logfile)
+        fracture = phase == "fragmentation"
+        restored = p.flaws is not None
+        cmds = commands.setup(self.datafile, skin=0.3 * float(np.max(p.h)), flaws=restored)
+        cmds += [commands.pair_style(scene, fracture=fracture), commands.material(scene)]
+        cmds += commands.gravity(scene) + commands.frame(scene)
+        if phase == "stabilization":
+            cmds += commands.stabilize(scene)
+        elif fracture and not restored:
+            cmds += commands.flaws(scene)
+        cmds += [commands.integrate(scene, target_only_group=fracture), "timestep 1e-6"]
+        cmds += commands.thermo()
+        if time != 0.0 or step != 0:
+            cmds.append(f"reset_timestep {integer(step, 'step')} time {num(time, 'time')}")
+        for c in cmds:
+            self.lmp.command(c)
+        self._exact_masses(p, restore or {})
+        self.need_setup = True
+        self.h_setup = float(np.max(p.h))
+        self.escaped: list[dict] = []
+        self._e0, self._warned = None, False  # first total energy of this run; warned once
+
+    def _exact_masses(self, p: Particles, restore: dict):
+        """read_data of atom_style sphere takes a density and recomputes the mass from it (off
+        by round-off): set the masses exactly, so a resumed run starts from the saved state;
+        likewise the arrays of `restore`."""
+        nlocal = self.lmp.extract_global("nlocal")
+        ids = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
+        pids = np.asarray(p.ids if p.ids is not None else np.arange(1, len(p) + 1), dtype=np.int64)
+        order = np.argsort(pids)
+        mine = order[np.searchsorted(pids[order], ids)]
+        for name, values in [("rmass", p.m)] + list(restore.items()):
+            arr = self.lmp.numpy.extract_atom(name)
+            if arr is None:
+                raise KeyError(f"no per-atom quantity {name!r} to restore")
+            arr[:nlocal] = np.asarray(values)[mine]
+
+    @property
+    def time(self) -> float:
+        return float(self.lmp.get_thermo("time"))
+
+    @property
+    def step(self) -> int:
+        return int(self.lmp.get_thermo("step"))
+
+    def advance(self, steps=CHUNK_STEPS, until=None):
+        """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
+        if until is not None:
+            self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
+        # always a full set-up (neighbour lists built anew): a run resumed from a checkpoint at
+        # a chunk boundary then sums its neighbours in the same order as an uninterrupted run
+        # (bit-identical resumes); the cost is one neighbour build per chunk
+        self.lmp.command(f"run {integer(steps)} pre yes post no")
+        self.need_setup = False
+
+    def state(self, inertial=True) -> dict:
+        out = {k: gather(self.lmp, n) for k, n in STATE_ARRAYS}
+        if self.lmp.numpy.extract_atom("i_nflaws") is not None:
+            for k in ("nflaws", "eps_min", "eps_max", "h_flaw"):
+                out[k] = gather(self.lmp, ("i_" if k == "nflaws" else "d_") + k)
+        if inertial and self.scene.target.frame == "corotating":
+            out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
+        return out
+
+    def fix_scalar(self, fix_id: str) -> float:
+        return float(self.lmp.extract_fix(fix_id, 0, 0))
+
+    def fix_vector(self, fix_id: str, i: int) -> float:
+        return float(self.lmp.extract_fix(fix_id, 0, 1, i))
+
+    def diagnostics(self, st: dict, wall: float) -> dict:
+        """One diagnostics row (docs/output.md): the live particles' totals, what the particles
+        removed far away carried at removal, and live + removed (budgets.totals). Warns once in
+        the log when the total energy has moved by more than budgets.WARN_THRESHOLD of its first
+        value in this run."""
+        m, v, x = st["mass"], st["v"], st["x"]
+        pe = self.fix_scalar("gravity") if self.scene.numerics.gravity else 0.0
+        D = st["D"]
+        row = {"time": self.time, "step": self.step, "dt": float(self.lmp.get_thermo("dt")),
+               "kinetic_energy": budgets.kinetic_energy(m, v),
+               "internal_energy": float(np.sum(m * st["e"])), "potential_energy": pe,
+               "momentum": budgets.momentum(m, v), "angular_momentum": budgets.angular_momentum(m, x, v),
+               "damaged_mass": float(np.sum(m * D)), "fully_damaged_mass": float(np.sum(m[D >= 0.999])),
+               "escaped_mass": float(sum(e["mass"].sum() for e in self.escaped)),
+               "natoms": len(m), "wall_time": wall}
+        row.update(budgets.totals(row, budgets.removed_totals(self.escaped)))
+        row["momentum_scale"] = float(np.sum(m * np.linalg.norm(v, axis=1))) + sum(
+            float(np.sum(e["mass"] * np.linalg.norm(e["v"], axis=1))) for e in self.escaped)
+        row["angular_momentum_scale"] = float(np.sum(m * np.linalg.norm(np.cross(x, v), axis=1))) + sum(
+            float(np.sum(e["mass"] * np.linalg.norm(np.cross(e["x"], e["v"]), axis=1))) for e in self.escaped)
+        if self._e0 is None:
+            self._e0 = row["total_energy"]
+        rel = (row["total_energy"] - self._e0) / abs(self._e0) if self._e0 else 0.0
+        if abs(rel) > budgets.WARN_THRESHOLD and not self._warned:
+            self._warned = True
+            _log(f"WARNING: {self.phase}: total energy (live + removed) {rel:+.1%} from its first value "
+                 f"at t = {row['time']:.3g} s (threshold {budgets.WARN_THRESHOLD:.0%}); "
+                 f"numerics.energy = {self.scene.numerics.energy!r}")
+        return row
+
+    def remove_far(self, st: dict, radius: float) -> int:
+        """Record and delete particles farther than radius [m] from the target's centre of mass
+        (they are ballistic ejecta; keeping them would blow up the neighbour bins). The record
+        keeps their state and, as ``pe`` [J], the potential energy that leaves the live total
+        with them; the forces are evaluated again at once, so the next diagnostics row has the
+        live potential energy without them."""
+        tgt = st["type"] == 1
+        m = st["mass"]
+        com = (m[tgt, None] * st["x"][tgt]).sum(0) / m[tgt].sum()
+        far = np.linalg.norm(st["x"] - com, axis=1) > radius
+        if not far.any():
+            return 0
+        rec = {k: st[k][far] for k in st}
+        rec["time"] = np.full(int(far.sum()), self.time)
+        rec["pe"] = (budgets.removal_potential(st["x"][far], m[far], st["x"][~far], m[~far], soft=st["h"][far])
+                     if self.scene.numerics.gravity else np.zeros(int(far.sum())))
+        self.escaped.append(rec)
+        ids = st["id"][far]
+        # group by an ID list in chunks (commands stay short), then delete between runs
+        for k in range(0, len(ids), 200):
+            self.lmp.command("group far id " + " ".join(integer(i) for i in ids[k:k + 200]))
+        self.lmp.command("delete_atoms group far compress no")
+        self.lmp.command("group far delete")
+        # the gravity energy of the diagnostics must be that of the particles left: evaluate it
+        # now (the next chunk still re-does its set-up on the same state: same trajectory)
+        self.lmp.command("run 0 post no")
+        self.need_setup = True
+        self.advance(0)  # forces and gravity energy of the live set (the next chunk's set-up)
+        return int(far.sum())
+
+    def close(self):
+        self.lmp.close()
+
+
+class LammpsRunError(RuntimeError):
+    """LAMMPS stopped a run with an error; the message names the log file of the phase."""
+
+
+class _Checked:
+    """A LAMMPS instance whose failing commands raise :class:`LammpsRunError` (message + log)."""
+
+    def __init__(self, lmp, logfile):
+        self._lmp, self._logfile = lmp, logfile
+
+    def command(self, cmd):
+        try:
+            self._lmp.command(cmd)
+        except UnicodeDecodeError as e:  # LAMMPS echoed bytes of a binary/corrupt file
+            raise LammpsRunError(f"ERROR: {cmd.split()[0]} failed with a message that is not text "
+                                 f"(a corrupt input file?): {cmd[:200]} (log: {self._logfile})") from e
+        except Exception as e:  # the lammps module raises plain Exception
+            msg = " ".join(str(e).split("\n")[0].split())
+            raise LammpsRunError(f"{msg} (log: {self._logfile})") from e
+
+    def __getattr__(self, name):
+        return getattr(self._lmp, name)
+
+
+def _box(p: Particles, half: float):
+    """Box corners [m]: [-half, half]^3, widened where particles come within 2 h of its faces
+    (to their extent plus 10 % and 2 h), so that far ejecta of a saved state are inside."""
+    x = np.asarray(p.x, float)
+    pad = 2.0 * float(np.max(p.h))
+    lo, hi = x.min(0) - pad, x.max(0) + pad
+    wide = 0.1 * (hi - lo)
+    lo = np.where(lo < -half, lo - wide, -half)
+    hi = np.where(hi > half, hi + wide, half)
+    return [float(a) for a in lo], [float(b) for b in hi]
+
+
+def _progress(total, desc, enabled):
+    class _Null:
+        def update(self, *a): pass
+        def set_postfix(self, **k): pass
+        def close(self): pass
+
+    if not enabled or _comm().rank != 0:
+        return _Null()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="s(sim)", bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s "
+                "[{elapsed}<{remaining}{postfix}]")
+
+
+def _from_state(st: dict, keep_ids=False) -> Particles:
+    flaws = {k: st[k] for k in ("nflaws", "eps_min", "eps_max", "h_flaw")} if "nflaws" in st else None
+    return Particles(x=st["x"], m=st["mass"], h=st["h"], rho=st["rho"], v=st["v"], e=st["e"],
+                     S=st["S"], D=st["D"], type=st["type"], ids=st["id"] if keep_ids else None,
+                     flaws=flaws if keep_ids else None)

@@ -1,0 +1,255 @@
+"""The fragmentation phase: the impactor placed by the method's geometry (section 3.1) and the
+SPH run from the impact to the hand-off. Runs SPMD under MPI: every rank executes the same
+code, rank 0 writes.
+
+    from pyrotsph.phases.fragment import run_fragmentation
+    result = run_fragmentation(load_scene("inputs/default.toml"))
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from .. import physics
+from ..engine.checkpoint import load_checkpoint, quarantine, save_checkpoint
+from ..frames import to_corotating, to_inertial
+from ..engine.lmp import path_arg
+from ..engine.sph_output import ResultsFile
+from ..particles import ETA_H, Particles, sphere
+from ..scene import Scene
+from ..engine.sph_setup import gather
+from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physics_summary
+from .stabilize import stabilized_target
+
+
+def impactor_count(scene: Scene, target: Particles) -> int:
+    """SPH particles of the impactor: max(n_density, n_min) (the method's ImpactorIc), n_density
+    = its volume over the target's volume per particle, n_min = impactor.min_particles."""
+    imp = scene.impactor
+    d_imp = imp.resolved_diameter(scene.target, scene.material.rho0)
+    spacing = float(np.mean(target.h)) / ETA_H
+    n_density = int(round((math.pi / 6.0) * d_imp**3 / spacing**3))
+    return max(n_density, imp.min_particles, 1)
+
+
+def first_contact_time(a: Particles, b: Particles) -> float:
+    """Earliest time [s] (negative if already in contact) at which some pair i in a, j in b comes
+    within h_i + h_j (the kernel support of the symmetrised h_ij) moving on straight lines."""
+    t_first = math.inf
+    for k in range(0, len(b), 256):  # (N_a x 256) at a time: small memory
+        dx = b.x[None, k:k + 256] - a.x[:, None]
+        dv = b.v[None, k:k + 256] - a.v[:, None]
+        s = a.h[:, None] + b.h[None, k:k + 256]
+        # |dx + dv t| = s: A t^2 + 2 B t + C = 0, the earlier root
+        A = np.einsum("ijk,ijk->ij", dv, dv)
+        B = np.einsum("ijk,ijk->ij", dx, dv)
+        C = np.einsum("ijk,ijk->ij", dx, dx) - s * s
+        disc = B * B - A * C
+        ok = (disc >= 0) & (A > 0)
+        if ok.any():
+            t = (-B[ok] - np.sqrt(disc[ok])) / A[ok]
+            t_first = min(t_first, float(t.min()))
+    return t_first
+
+
+def impactor_particles(scene: Scene, target: Particles) -> Particles:
+    """The impactor placed by the method's geometry (section 3.1), in the scene's frame.
+
+    impactor_count() particles on its own hcp lattice with its own h = 1.3 (V/N)^(1/3) and equal
+    masses (total = the sphere's mass), moving with the impact velocity. One particle
+    (min_particles = 1 and smaller than a target spacing) gets the target's h. It is set back along
+    its velocity so that the first pair within h_i + h_j comes exactly at scene.contact_time()
+    (= gap target h of travel): at t = 0 nothing touches, whatever the two h are."""
+    imp = scene.impactor
+    rho0 = scene.material.rho0
+    d_imp = imp.resolved_diameter(scene.target, rho0)
+    n = impactor_count(scene, target)
+    geo = physics.impact_geometry(scene.target.diameter, d_imp, imp.angle_deg, imp.speed,
+                                  distance=0.0, impactor_density=rho0)
+    if n > 1:
+        n_ask = n
+        while True:  # the lattice cut to the sphere holds about n_ask: ask until it holds >= n
+            p = sphere(0.5 * d_imp, n_ask, rho0, center=geo.position)
+            if len(p) >= n:
+                break
+            n_ask = int(math.ceil(n_ask * 1.02)) + 1
+    else:  # the legacy unresolved impactor: one particle of the right mass and the target's h
+        m = physics.sphere_mass(d_imp, rho0)
+        p = Particles(x=np.array([geo.position]), m=m, h=float(np.mean(target.h)), rho=rho0)
+    p.type[:] = 2
+    p.v[:] = geo.velocity
+    # set back along the velocity so that the first contact is at contact_time()
+    tgt = Particles(x=target.x, m=target.m, h=target.h, rho=target.rho,
+                    v=target.v if scene.target.frame == "inertial" else np.zeros_like(target.x))
+    vhat = np.asarray(geo.velocity) / imp.speed
+    t_c = scene.contact_time()
+    for _ in range(8):  # a shift changes every pair's time by shift / v (up to the target's spin)
+        t0 = first_contact_time(tgt, p)
+        if not math.isfinite(t0):
+            raise ValueError("impactor: its path misses every target particle (angle too grazing)")
+        if abs(t0 - t_c) <= 1e-13 * max(t_c, tgt.h.min() / imp.speed):
+            break
+        p.x = p.x - vhat * imp.speed * (t_c - t0)
+    if scene.target.frame == "corotating":
+        _, p.v = to_corotating(p.x, p.v, scene.omega)
+    return p
+
+
+@dataclasses.dataclass
+class FragmentationResult:
+    results_file: str
+    final_state: dict
+    escaped: list
+    stabilization: dict
+    scene: Scene
+    wall_time: float
+    already_done: bool = False  # the results existed: nothing was run
+
+
+def _results_readable(path) -> str:
+    """'' if the results file opens with its diagnostics, else why not (rank 0 checks)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            f["diagnostics"], f["snapshots"]
+            if "time" in f["diagnostics"]:
+                f["diagnostics/time"][()]
+        return ""
+    except Exception as e:
+        return f"{type(e).__name__}: {e}"
+
+
+def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> FragmentationResult:
+    """Stabilise (or load) the target, place the impactor and run the fragmentation phase to
+    scene.numerics.end_time. Writes <output.dir>/fragmentation.h5, dumps and a checkpoint.
+
+    resume: continue from <output.dir>/checkpoint.h5 if it belongs to this scene; a finished
+    phase is not run again (its results are returned, already_done=True). resume=False starts
+    over (the stabilisation cache is still used)."""
+    from .. import __version__
+
+    comm = _comm()
+    out = os.path.expanduser(scene.output.dir)
+    if comm.rank == 0:
+        os.makedirs(out, exist_ok=True)
+    comm.Barrier()
+    t_wall0 = time.perf_counter()
+    ckpt = os.path.join(out, "checkpoint.h5")
+    results = os.path.join(out, "fragmentation.h5")
+    key = scene.key("material", "target", "impactor", "stabilization", "numerics")
+    start = load_checkpoint(ckpt, key) if resume else None
+    if start is not None:
+        why = comm.bcast(_results_readable(results) if comm.rank == 0 else None, root=0)
+        if why:  # the checkpoint is useless without the results written before it
+            quarantine(results, why)
+            start = None
+    corot = scene.target.frame == "corotating"
+    if start is not None and start.finished:
+        _log(f"the fragmentation phase of this scene is finished: {results} (use --fresh to redo it)")
+        st = dict(start.state)
+        if corot:
+            st["x"], st["v"] = to_inertial(st["x"], st["v"], scene.omega, start.time)
+        return FragmentationResult(results_file=results, final_state=st, escaped=start.escaped,
+                                   stabilization=start.info.get("stabilization", {}), scene=scene,
+                                   wall_time=time.perf_counter() - t_wall0, already_done=True)
+    tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
+    if start is not None:
+        p, t0, step0, snap_next, escaped = start.particles(), start.time, start.step, start.snap_next, start.escaped
+        _log(f"resuming from the checkpoint at t = {t0:.4g} s (step {step0})")
+    else:
+        parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
+        p, t0, step0, snap_next, escaped = Particles.concat(parts), 0.0, 0, 0, []
+    _log(physics_summary(scene, "fragmentation"))
+    R = 0.5 * scene.target.diameter
+    restore = {"d_D13": start.state["D13"]} if start is not None and "D13" in start.state else None
+    run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=3.0 * R, time=t0, step=step0,
+                 restore=restore)
+    run.escaped = escaped
+    res = None  # only rank 0 touches the HDF5 file (HDF5 locks it)
+    if comm.rank == 0:
+        res = ResultsFile(results, scene_json=json.dumps(scene.to_dict(), default=str),
+                          phase="fragmentation", frame=scene.target.frame, version=__version__,
+                          resume=start is not None)
+    if comm.rank == 0 and start is not None:
+        res.truncate_diagnostics(t0)
+    T = scene.numerics.end_time
+    snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
+    far = 6.0 * R
+    bar = _progress(T, "fragmentation", progress)
+    bar.update(min(t0, T))
+    rows, t_ckpt = [], time.perf_counter()
+    run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
+    st = run.state()
+
+    def snapshot(st):
+        nonlocal snap_next
+        while snap_next < len(snap_times) and run.time >= snap_times[snap_next] - 1e-12 * T:
+            if comm.rank == 0:
+                res.add_snapshot(snap_next, st, run.time, run.step)
+            if scene.output.dump:
+                run.lmp.command(f"write_dump all custom {path_arg(os.path.join(out, f'fragment_{snap_next:04d}.dump'))} "
+                                "id type mass radius x y z vx vy vz d_rho d_e d_D d_p "
+                                "modify sort id")
+            snap_next += 1
+
+    def checkpoint(st, finished=False):
+        nonlocal rows
+        if comm.rank == 0:  # every row up to the checkpoint is on disk before it
+            res.add_diagnostics(rows)
+        rows = []
+        raw = dict(run.state(inertial=False) if corot else st)  # the run's own frame, as it restarts
+        if run.lmp.numpy.extract_atom("d_D13") is not None:  # exact damage (D = D13^3 is not invertible)
+            raw["D13"] = gather(run.lmp, "d_D13")
+        save_checkpoint(ckpt, key, raw, time=run.time, step=run.step, snap_next=snap_next,
+                        escaped=run.escaped, finished=finished, info={"stabilization": stab_info})
+
+    t_prev = t0
+    while True:
+        if t_prev == t0 and start is None:
+            rows.append(run.diagnostics(st, time.perf_counter() - t_wall0))
+            snapshot(st)
+        # stop chunks at the next snapshot time and at the end (within one step)
+        t_next = min(T, snap_times[snap_next]) if snap_next < len(snap_times) else T
+        run.advance(CHUNK_STEPS, until=t_next)
+        t = run.time
+        st = run.state()
+        nrem = run.remove_far(st, far)
+        if nrem:
+            st = run.state()
+        rows.append(run.diagnostics(st, time.perf_counter() - t_wall0))
+        snapshot(st)
+        if float(np.max(st["h"])) > 1.8 * run.h_setup:  # let the pair style widen its reach
+            run.need_setup, run.h_setup = True, float(np.max(st["h"]))
+        bar.update(min(t, T) - min(t_prev, T))
+        bar.set_postfix(step=run.step, dt=f"{rows[-1]['dt']:.2e}")
+        t_prev = t
+        done = t >= T * (1 - 1e-12)
+        if comm.rank == 0 and (done or len(rows) >= 50):
+            res.add_diagnostics(rows)
+            rows = []
+        if done:
+            break
+        # rank 0's clock decides for all: the checkpoint gathers (a collective), and the ranks'
+        # clocks differ, so a per-rank decision deadlocks 2-rank runs with short intervals
+        if comm.bcast(time.perf_counter() - t_ckpt > scene.output.checkpoint_every, root=0):
+            checkpoint(st)
+            t_ckpt = time.perf_counter()
+    bar.close()
+    if comm.rank == 0:
+        res.add_diagnostics(rows)
+        if run.escaped:
+            esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0]}
+            res.add_snapshot(0, esc, run.time, run.step, where="escaped")
+    checkpoint(st, finished=True)
+    escaped_list = run.escaped
+    run.close()
+    comm.Barrier()  # rank 0 has finished writing
+    return FragmentationResult(results_file=results, final_state=st,
+                               escaped=escaped_list, stabilization=stab_info, scene=scene,
+                               wall_time=time.perf_counter() - t_wall0)

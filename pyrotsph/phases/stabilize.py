@@ -1,0 +1,147 @@
+"""The stabilisation phase: the rotating target damped toward its rigid rotation (fracture off),
+cached in ``stabilization.cache_dir`` keyed by every input that affects it.
+
+    from pyrotsph.phases.stabilize import stabilized_target
+    particles, info = stabilized_target(scene, workdir="out")
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import numpy as np
+
+from .. import physics
+from ..engine.checkpoint import _digest, load_checkpoint, read_collectively, save_checkpoint
+from ..particles import Particles, sphere
+from ..scene import Scene
+from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _from_state, _log, _progress, physics_summary
+
+
+def target_particles(scene: Scene) -> Particles:
+    """The target sphere (hcp lattice), in the scene's frame: spinning if inertial."""
+    R = 0.5 * scene.target.diameter
+    p = sphere(R, scene.target.particles, scene.material.rho0)
+    p.type[:] = 1
+    if scene.target.frame == "inertial":
+        p.v = np.cross(np.asarray(scene.omega), p.x)
+    return p
+
+
+def _cache_path(scene: Scene) -> str:
+    from .. import __version__
+
+    # exactly the inputs of the stabilisation's commands, particles and loop enter the key
+    # (tests/phases/test_cache_key.py changes every scene field and checks both directions)
+    d = scene.to_dict()
+    sub = {"material": d["material"], "target": d["target"], "version": __version__,
+           "stabilization": {k: d["stabilization"][k] for k in ("enabled", "time", "delta", "tolerance")},
+           "numerics": {k: d["numerics"][k] for k in ("courant", "cd", "scheme", "energy", "scale_rho", "scale_e",
+                                                      "scale_S", "scale_D", "av_alpha", "av_beta",
+                                                      "balsara", "astress", "correction", "strength",
+                                                      "gravity", "theta", "gravity_order", "gravity_reuse",
+                                                      "correction_fallback", "courant_divergence", "accel", "evolve_h",
+                                                      "hooke_rotation", "shear_pairs", "damage_h")}}
+    import hashlib
+
+    key = hashlib.sha256(json.dumps(sub, sort_keys=True).encode()).hexdigest()[:24]
+    folder = os.path.expanduser(scene.stabilization.cache_dir)
+    return os.path.join(folder, f"target_{key}.h5")
+
+
+def _read_cache(path):
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        st = {k: f["state"][k][()] for k in f["state"]}
+        info = json.loads(f.attrs["info"])
+        if "sha256" in f.attrs and f.attrs["sha256"] != _digest(st, []):
+            raise ValueError("checksum mismatch (damaged data)")
+    n = len(st["id"])
+    if any(len(v) != n for v in st.values()) or st["x"].shape != (n, 3) or not np.isfinite(st["x"]).all():
+        raise ValueError("inconsistent or non-finite state arrays")
+    return st, info
+
+
+def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True) -> tuple[Particles, dict]:
+    """The stabilised target (from the cache when the same inputs were stabilised before).
+    A stabilisation interrupted after a checkpoint (<workdir>/stabilization_checkpoint.h5,
+    every output.checkpoint_every wall seconds) continues from it unless resume is False.
+
+    Returns the particles (in the scene's frame) and info {cached, path, time, measure}."""
+    import h5py
+
+    comm = _comm()
+    path = _cache_path(scene)
+    cached = read_collectively(path, _read_cache) if scene.stabilization.cache else None
+    if cached is not None:
+        st, info = cached
+        info.update(cached=True, path=path)
+        _log(f"stabilised target from the cache: {path}")
+        return _from_state(st), info
+    if not scene.stabilization.enabled:
+        return target_particles(scene), {"cached": False, "path": None, "time": 0.0, "measure": None}
+    ckpt = os.path.join(workdir, "stabilization_checkpoint.h5")
+    key = os.path.basename(path)  # the cache key: every input of the stabilisation
+    start = load_checkpoint(ckpt, key) if resume else None
+    if start is not None and start.finished:
+        h = start.info["history"]
+        _log(f"stabilised target from {ckpt}")
+        return _from_state(start.state), {"cached": False, "path": None, "time": start.time,
+                                          "measure": h[-1][1] if h else None, "history": h,
+                                          "N": int(len(start.state["mass"]))}
+    if start is not None:
+        p, t0, step0, history = start.particles(), start.time, start.step, [tuple(h) for h in start.info["history"]]
+        _log(f"stabilisation: resuming from the checkpoint at t = {t0:.4g} s")
+    else:
+        p, t0, step0, history = target_particles(scene), 0.0, 0, []
+    _log(physics_summary(scene, "stabilization"))
+    R = 0.5 * scene.target.diameter
+    run = SPHRun(scene, p, phase="stabilization", workdir=workdir, box_half=2.0 * R, time=t0, step=step0)
+    w = float(np.linalg.norm(scene.omega))
+    vref = max(w * R, physics.escape_speed(R, scene.material.rho0))
+    T = scene.stabilization.time
+    bar = _progress(T, "stabilising", progress)
+    bar.update(min(t0, T))
+    measure = history[-1][1] if history else float("nan")
+    t_prev, t = t0, t0
+    t_ckpt = time.perf_counter()
+    while True:
+        run.advance(CHUNK_STEPS, until=T)
+        t = run.time
+        measure = run.fix_vector("stabilize", 0) / vref
+        history.append((t, measure))
+        bar.update(min(t, T) - min(t_prev, T))
+        bar.set_postfix(dev=f"{measure:.2e}")
+        t_prev = t
+        if t >= T * (1 - 1e-12) or (t >= 0.5 * T and measure < scene.stabilization.tolerance):
+            break
+        if comm.bcast(time.perf_counter() - t_ckpt > scene.output.checkpoint_every, root=0):  # collective
+            save_checkpoint(ckpt, key, run.state(inertial=False), time=t, step=run.step,
+                            info={"history": history})
+            t_ckpt = time.perf_counter()
+    bar.close()
+    st = run.state(inertial=False)
+    run.close()
+    st["D"][:] = 0.0
+    info = {"cached": False, "path": path if scene.stabilization.cache else None, "time": t,
+            "measure": measure, "history": history, "N": int(len(st["mass"]))}
+    _log(f"stabilised for {t:.4g} s: rms |v - v_rot| / v_ref = {measure:.3g}")
+    if scene.stabilization.cache and comm.rank == 0:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = path + f".tmp{os.getpid()}"
+        with h5py.File(tmp, "w") as f:
+            g = f.create_group("state")
+            for k, v in st.items():
+                g.create_dataset(k, data=v)
+            f.attrs["info"] = json.dumps({k: v for k, v in info.items() if k != "path"})
+            f.attrs["scene"] = json.dumps(scene.to_dict(), default=str)
+            f.attrs["sha256"] = _digest(st, [])
+        os.replace(tmp, path)
+        if os.path.exists(ckpt):
+            os.remove(ckpt)  # superseded by the cache
+    elif not scene.stabilization.cache:  # no cache: the finished checkpoint stands in for it
+        save_checkpoint(ckpt, key, st, time=t, step=0, finished=True, info={"history": history})
+    comm.Barrier()
+    return _from_state(st), info
