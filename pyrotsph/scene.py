@@ -90,12 +90,19 @@ MATERIAL_KEYS = {
 
 @dataclass
 class Material:
-    """A material: a preset of the plugin (``basalt``) with keyword overrides in SI units."""
+    """A material: a preset of the plugin (``basalt``) with keyword overrides in SI units, and the
+    specific internal energy both bodies start with."""
     preset: str = "basalt"
     overrides: dict = field(default_factory=dict)
+    # [J/kg] of target and impactor at the start of the stabilisation. 0: a cold body, in
+    # equilibrium at rho0 under no pressure. OpenSPH's collision preset starts at 1e3 J/kg, whose
+    # thermal pressure (~5 MPa at rho0) its 10 s stabilisation does not relax: the target then
+    # shatters without any impact (docs/reference.md)
+    initial_energy: float = 0.0
 
     def validate(self, path="material"):
         _choice(f"{path}.preset", self.preset, ("basalt",))
+        self.initial_energy = _num(f"{path}.initial_energy", self.initial_energy, 0, 1e7)
         for k, v in self.overrides.items():
             if k not in MATERIAL_KEYS:
                 _err(f"{path}.{k}", f"unknown material constant (known: {', '.join(sorted(MATERIAL_KEYS))})")
@@ -607,7 +614,7 @@ def scene_from_dict(d: dict[str, Any]) -> Scene:
             if cls is Material:
                 v = dict(v)
                 preset = v.pop("preset", "basalt")
-                kw[k] = Material(preset=preset, overrides=v)
+                kw[k] = Material(preset=preset, initial_energy=v.pop("initial_energy", 0.0), overrides=v)
                 continue
             names = {f.name for f in dataclasses.fields(cls)}
             for kk in v:

@@ -82,6 +82,7 @@ def impactor_particles(scene: Scene, target: Particles) -> Particles:
         m = physics.sphere_mass(d_imp, rho0)
         p = Particles(x=np.array([geo.position]), m=m, h=float(np.mean(target.h)), rho=rho0)
     p.type[:] = 2
+    p.e[:] = scene.material.initial_energy
     p.v[:] = geo.velocity
     # set back along the velocity so that the first contact is at contact_time()
     tgt = Particles(x=target.x, m=target.m, h=target.h, rho=target.rho,

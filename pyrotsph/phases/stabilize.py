@@ -24,6 +24,7 @@ def target_particles(scene: Scene) -> Particles:
     R = 0.5 * scene.target.diameter
     p = sphere(R, scene.target.particles, scene.material.rho0)
     p.type[:] = 1
+    p.e[:] = scene.material.initial_energy
     if scene.target.frame == "inertial":
         p.v = np.cross(np.asarray(scene.omega), p.x)
     return p
@@ -35,7 +36,10 @@ def _cache_path(scene: Scene) -> str:
     # exactly the inputs of the stabilisation's commands, particles and loop enter the key
     # (tests/phases/test_cache_key.py changes every scene field and checks both directions)
     d = scene.to_dict()
-    sub = {"material": d["material"], "target": d["target"], "version": __version__,
+    mat = dict(d["material"])
+    if not mat.get("initial_energy"):  # a field added later: its default keeps the old keys
+        mat.pop("initial_energy", None)
+    sub = {"material": mat, "target": d["target"], "version": __version__,
            "stabilization": {k: d["stabilization"][k] for k in ("enabled", "time", "delta", "tolerance")},
            "numerics": {k: d["numerics"][k] for k in ("courant", "cd", "scheme", "energy", "scale_rho", "scale_e",
                                                       "scale_S", "scale_D", "av_alpha", "av_beta",
