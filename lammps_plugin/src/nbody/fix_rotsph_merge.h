@@ -3,6 +3,9 @@
 // inelastic bounce; overlaps (after the hand-off, or created by mergers) pass, merge or repel.
 // Absorbed spheres are neutralised in-run (moved to a 'dead' group, out of every other group);
 // delete them between runs. The physics is in hard_sphere.h. See docs/fix_rotsph_merge.md.
+// One class, several files: fix_rotsph_merge.cpp (the style), merge_search.cpp (candidate
+// pairs), merge_events.cpp (the events within a step), merge_rules.cpp (the decision for a
+// pair and the application of the list search's events).
 #ifndef PYROTSPH_FIX_ROTSPH_MERGE_H
 #define PYROTSPH_FIX_ROTSPH_MERGE_H
 
@@ -99,20 +102,28 @@ class FixRotSPHMerge : public Fix {
   std::vector<int> gcounts, gdispls;
   std::vector<std::pair<int, int>> gpairs; // candidate pairs (indices into gs, a < b)
   double search_pairs = 0.0, search_prims = 0.0;    // last step: pairs tested, path segments
-  void gather_live();
-  void swept_pairs();
-  int classify(const PyroSPH::Sphere &A, const PyroSPH::Sphere &B, double dt, double &tau, bool &pass) const;
-  void swept_step();
-  bool swept_pass(int pass, std::vector<char> &out);
 
+  // forward communication: the state of the ghosts (the fix's own), or one value per atom
+  static constexpr int COMM_STATE = 15, COMM_ONE = 1;
+  enum { CF_STATE, CF_MATCHED, CF_BEST };
+
+  // fix_rotsph_merge.cpp: the style
   void grow();
   PyroSPH::Sphere load(int i) const;
-  void find_candidates();
-  void match();
-  void apply();
   void bookkeeping(int any_change);
   double reach_needed(double rmax) const;
   void check_reach(bool at_setup);
+  // merge_search.cpp: candidate pairs (search list: the size list; search swept: gathered spheres)
+  void find_candidates();
+  void gather_live();
+  void swept_pairs();
+  // merge_events.cpp: the events within a step (matching; the passes of the swept search)
+  void match();
+  void swept_step();
+  bool swept_pass(int pass, std::vector<char> &out);
+  // merge_rules.cpp: the decision for a pair, and the list search's application of the events
+  int classify(const PyroSPH::Sphere &A, const PyroSPH::Sphere &B, double dt, double &tau, bool &pass) const;
+  void apply();
 };
 
 }    // namespace LAMMPS_NS

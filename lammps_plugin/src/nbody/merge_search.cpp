@@ -1,0 +1,224 @@
+// pyrotsph: fix rotsph/merge — the collision search: the candidate pairs of a step and their
+// events. search list: the pairs of the size list (find_candidates); search swept: every rank
+// gathers all live spheres (gather_live) and finds the pairs whose swept volumes over the step
+// meet (swept_pairs). The decision for a pair is classify() (merge_rules.cpp). See
+// fix_rotsph_merge.cpp and docs/fix_rotsph_merge.md.
+#include "fix_rotsph_merge.h"
+
+#include "atom.h"
+#include "comm.h"
+#include "error.h"
+#include "neigh_list.h"
+#include "update.h"
+
+#include <algorithm>
+#include <cmath>
+#include <climits>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+using PyroSPH::Sphere;
+namespace hs = PyroSPH::hs;
+
+// Candidate events of the pairs in the list (each local-ghost pair is seen by both owners).
+void FixRotSPHMerge::find_candidates()
+{
+  cand.clear();
+  const int nlocal = atom->nlocal;
+  const int *mask = atom->mask;
+  const tagint *tag = atom->tag;
+  const double dt = update->dt;
+  const int inum = list->inum;
+  const int *ilist = list->ilist, *numneigh = list->numneigh;
+  int **firstneigh = list->firstneigh;
+  bigint npass = 0;
+  for (int ii = 0; ii < inum; ii++) {
+    const int i0 = ilist[ii];
+    if (!(mask[i0] & groupbit)) continue;
+    const int *jlist = firstneigh[i0];
+    for (int jj = 0; jj < numneigh[i0]; jj++) {
+      const int j0 = jlist[jj] & NEIGHMASK;
+      if (!(mask[j0] & groupbit) || tag[j0] == tag[i0]) continue;
+      const int i = tag[i0] < tag[j0] ? i0 : j0, j = i == i0 ? j0 : i0;    // i: lower ID
+      const Sphere A = load(i), B = load(j);
+      Cand c{i, j, 0.0, tag[i], tag[j], -1};
+      bool pass = false;
+      c.kind = classify(A, B, dt, c.tau, pass);
+      if (pass && i < nlocal) npass++;
+      if (c.kind >= 0) cand.push_back(c);
+    }
+  }
+  n_pass_step = npass;
+}
+
+// ---------------------------------------------------------------------------------------------
+// search swept
+
+// Every rank gets all live spheres of the group, sorted by atom ID (the same array everywhere).
+void FixRotSPHMerge::gather_live()
+{
+  constexpr int W = 18;    // tag x v omega f torque m r
+  const int nlocal = atom->nlocal;
+  const int *mask = atom->mask;
+  double **x = atom->x, **v = atom->v, **w = atom->omega, **f = atom->f, **t = atom->torque;
+  gsend.clear();
+  for (int i = 0; i < nlocal; i++) {
+    if (!(mask[i] & groupbit)) continue;
+    gsend.push_back((double) atom->tag[i]);
+    for (double **a : {x, v, w, f, t})
+      for (int k = 0; k < 3; k++) gsend.push_back(a[i][k]);
+    gsend.push_back(atom->rmass[i]);
+    gsend.push_back(atom->radius[i]);
+  }
+  const int nprocs = comm->nprocs;
+  gcounts.resize(nprocs);
+  gdispls.resize(nprocs);
+  int nw = (int) gsend.size();
+  MPI_Allgather(&nw, 1, MPI_INT, gcounts.data(), 1, MPI_INT, world);
+  long long total = 0;
+  for (int p = 0; p < nprocs; p++) {
+    gdispls[p] = (int) total;
+    total += gcounts[p];
+  }
+  if (total > (long long) INT_MAX) error->all(FLERR, "fix rotsph/merge: too many spheres ({}) to gather", total / W);
+  grecv.resize((size_t) total);
+  MPI_Allgatherv(gsend.data(), nw, MPI_DOUBLE, grecv.data(), gcounts.data(), gdispls.data(), MPI_DOUBLE, world);
+  const int n = (int) (total / W);
+  gs.resize(n);
+  for (int j = 0; j < n; j++) {
+    const double *b = &grecv[(size_t) W * j];
+    GSphere &g = gs[j];
+    g.tag = (tagint) b[0];
+    for (int k = 0; k < 3; k++) {
+      g.x[k] = b[1 + k];
+      g.v[k] = b[4 + k];
+      g.w[k] = b[7 + k];
+      g.f[k] = b[10 + k];
+      g.t[k] = b[13 + k];
+    }
+    g.m = b[16];
+    g.r = b[17];
+    g.tev = -1.0;
+    g.virt = false;
+    g.partner = 0;
+  }
+  std::sort(gs.begin(), gs.end(), [](const GSphere &a, const GSphere &b) { return a.tag < b.tag; });
+}
+
+// Pairs whose swept volumes (a sphere moving on a straight line over the step) may meet. Each
+// path is cut into segments no longer than half a cell; a segment's box (+ radius) goes into
+// every cell of a uniform grid (cell = 4 median radii) that it touches, and boxes sharing a cell
+// are tested (each pair of boxes once: in the cell of the low corner of their intersection).
+// The cost follows the number of spheres and the length of their own paths, not the fastest
+// sphere's. Boxes that would cover too many cells (a body far larger than the rest) are tested
+// against all boxes directly.
+void FixRotSPHMerge::swept_pairs()
+{
+  gpairs.clear();
+  const int n = (int) gs.size();
+  search_pairs = search_prims = 0.0;
+  if (n < 2) return;
+  const double dt = update->dt;
+  std::vector<double> rr(n);
+  for (int j = 0; j < n; j++) rr[j] = gs[j].r;
+  std::nth_element(rr.begin(), rr.begin() + n / 2, rr.end());
+  double c = 4.0 * rr[n / 2];
+  const double seg = 0.5 * c;
+  struct Box {
+    double lo[3], hi[3];
+    int s;
+  };
+  std::vector<Box> box;
+  box.reserve(n);
+  double glo[3] = {INFINITY, INFINITY, INFINITY}, ghi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  for (int j = 0; j < n; j++) {
+    const GSphere &g = gs[j];
+    const double L = std::sqrt(hs::dot(g.v, g.v)) * dt;
+    const int ns = L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
+    for (int q = 0; q < ns; q++) {
+      const double t0 = dt * q / ns, t1 = dt * (q + 1) / ns;
+      Box b;
+      b.s = j;
+      for (int k = 0; k < 3; k++) {
+        const double a0 = g.x[k] + g.v[k] * t0, a1 = g.x[k] + g.v[k] * t1;
+        b.lo[k] = std::fmin(a0, a1) - g.r;
+        b.hi[k] = std::fmax(a0, a1) + g.r;
+        glo[k] = std::fmin(glo[k], b.lo[k]);
+        ghi[k] = std::fmax(ghi[k], b.hi[k]);
+      }
+      box.push_back(b);
+    }
+  }
+  const int nb = (int) box.size();
+  search_prims = nb;
+  for (int k = 0; k < 3; k++) c = std::fmax(c, (ghi[k] - glo[k]) / 1.0e6);    // keys fit in 21 bits
+  auto cell = [&](double y, int k) { return (long long) std::floor((y - glo[k]) / c); };
+  auto overlap = [&](const Box &a, const Box &b) {
+    for (int k = 0; k < 3; k++)
+      if (a.lo[k] > b.hi[k] || b.lo[k] > a.hi[k]) return false;
+    return true;
+  };
+  constexpr long long MAXCELLS = 4096;
+  std::vector<std::pair<uint64_t, int>> ent;
+  ent.reserve(4 * (size_t) nb);
+  std::vector<int> huge;
+  for (int b = 0; b < nb; b++) {
+    long long lo[3], hi[3], nc = 1;
+    for (int k = 0; k < 3; k++) {
+      lo[k] = cell(box[b].lo[k], k);
+      hi[k] = cell(box[b].hi[k], k);
+      nc *= hi[k] - lo[k] + 1;
+    }
+    if (nc > MAXCELLS) {
+      huge.push_back(b);
+      continue;
+    }
+    for (long long ix = lo[0]; ix <= hi[0]; ix++)
+      for (long long iy = lo[1]; iy <= hi[1]; iy++)
+        for (long long iz = lo[2]; iz <= hi[2]; iz++)
+          ent.emplace_back((uint64_t) ix | ((uint64_t) iy << 21) | ((uint64_t) iz << 42), b);
+  }
+  std::sort(ent.begin(), ent.end());
+  std::vector<std::pair<int, int>> &out = gpairs;
+  double tested = 0.0;
+  auto add = [&](int a, int b) {
+    const int sa = box[a].s, sb = box[b].s;
+    if (sa != sb) out.emplace_back(std::min(sa, sb), std::max(sa, sb));
+  };
+  const size_t ne = ent.size();
+  for (size_t e0 = 0; e0 < ne;) {
+    size_t e1 = e0;
+    while (e1 < ne && ent[e1].first == ent[e0].first) e1++;
+    const uint64_t key = ent[e0].first;
+    const long long kc[3] = {(long long) (key & 0x1FFFFF), (long long) ((key >> 21) & 0x1FFFFF),
+                             (long long) (key >> 42)};
+    for (size_t p = e0; p < e1; p++)
+      for (size_t q = p + 1; q < e1; q++) {
+        const Box &A = box[ent[p].second], &B = box[ent[q].second];
+        if (A.s == B.s) continue;
+        tested += 1.0;
+        if (!overlap(A, B)) continue;
+        // report once: in the cell of the low corner of the intersection
+        bool here = true;
+        for (int k = 0; k < 3 && here; k++) here = cell(std::fmax(A.lo[k], B.lo[k]), k) == kc[k];
+        if (here) add(ent[p].second, ent[q].second);
+      }
+    e0 = e1;
+  }
+  for (size_t h = 0; h < huge.size(); h++) {
+    const int a = huge[h];
+    for (int b = 0; b < nb; b++) {
+      if (b == a || box[b].s == box[a].s) continue;
+      // huge-huge pairs once (from the lower index)
+      if (std::binary_search(huge.begin(), huge.end(), b) && b < a) continue;
+      tested += 1.0;
+      if (overlap(box[a], box[b])) add(a, b);
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  search_pairs = tested;
+}
