@@ -189,7 +189,7 @@ class Stabilization:
     enabled: bool = True
     time: float = 100.0  # phase length [s]
     delta: float = 0.01  # initial damping coefficient [1/s]
-    tolerance: float = 1e-3  # stop early when rms |v - v_rot| / (omega R) falls below
+    tolerance: float = 1e-3  # stop early (after half the time) when rms |v - v_rot| / (omega R) falls below; 0: never
     cache: bool = True
     cache_dir: str = "~/.cache/pyrotsph"
 
@@ -198,7 +198,7 @@ class Stabilization:
         _bool(f"{path}.cache", self.cache)
         self.time = _num(f"{path}.time", self.time, 0, None, lo_open=True)
         self.delta = _num(f"{path}.delta", self.delta, 0)
-        self.tolerance = _num(f"{path}.tolerance", self.tolerance, 0, 1, lo_open=True)
+        self.tolerance = _num(f"{path}.tolerance", self.tolerance, 0, 1)  # 0: always the whole time
         if not isinstance(self.cache_dir, str) or "\n" in self.cache_dir:
             _err(f"{path}.cache_dir", f"expected a folder path, got {self.cache_dir!r}")
 
@@ -503,6 +503,17 @@ PRESETS = {
              "reaccumulation": {"dt_factor": 0.4}},
 }
 
+
+# OpenSPH's collision preset as it runs (docs/reference.md): "reference" plus its initial state,
+# 1 kJ/kg in both bodies, a stabilisation of 10 s at 0.01 /s without an early stop, and the
+# impactor 4 target smoothing lengths from contact. That stabilisation leaves the warm target
+# breathing, under ~3 MPa of tension at its centre: it shatters without any impact as soon as
+# fracture is on, and the impact then runs through rubble. For like-with-like comparisons with
+# OpenSPH only; pyrotsph's default starts cold and stabilised.
+_OPENSPH_START = {"impactor": {"gap": 4.0}, "material": {"initial_energy": 1.0e3},
+                  "stabilization": {"time": 10.0, "delta": 0.01, "tolerance": 0.0}}
+PRESETS["opensph"] = {sec: {**PRESETS["reference"].get(sec, {}), **_OPENSPH_START.get(sec, {})}
+                      for sec in {*PRESETS["reference"], *_OPENSPH_START}}
 
 def apply_preset(d: dict, name) -> dict:
     """The scene dict ``d`` with the values of preset ``name`` under its own (explicit values win)."""

@@ -9,9 +9,12 @@
 
 OpenSPH runs as a tool (shared/tools/opensph; ``OSPH_IMPACT`` = its binary, default
 /work/osph_build/build/osph_impact): its own preset, the scene's keys, and ``--osph`` overrides.
-pyrotsph runs the same scene through its library (``--set`` overrides the scene; the label
-``reference`` selects ``numerics.preset = "reference"`` with OpenSPH's stabilisation and
-impactor offset, ``defaults`` the default experiment's numerics of inputs/default.toml).
+pyrotsph runs the same scene through its library (``--set`` overrides the scene). Labels: ``opensph*``
+selects ``numerics.preset = "opensph"`` (OpenSPH's preset as it runs, its warm start with a
+short stabilisation included); ``reference*`` the preset ``reference`` (OpenSPH's numerics) with
+its 10 s stabilisation at 0.01 /s and its impactor offset, from pyrotsph's cold start (the
+stabilisation may stop early once quiet); ``defaults*`` the default experiment's numerics and
+stabilisation of inputs/default.toml.
 
 Every run goes to runs/reference/<scene>/<code>-<label>/ and appends one row to
 benchmarks/results/reference/sph.jsonl or nbody.jsonl: the scene, the code and its version
@@ -133,7 +136,10 @@ def ours_scene(sc, n, label, sets, out):
          "numerics": {"end_time": sc["t_sph"]},
          "reaccumulation": {"enabled": False},
          "output": {"dir": out, "snapshots": int(round(sc["t_sph"] / max(sc["t_sph"] / 10.0, 1e-9))), "dump": False}}
-    if label.startswith("reference"):
+    if label.startswith("opensph"):
+        # everything as OpenSPH's preset runs, its warm, briefly stabilised start included
+        d["numerics"]["preset"] = "opensph"
+    elif label.startswith("reference"):
         # the reference code's choices: its numerics (the preset), its 10 s stabilisation with a
         # damping of 0.01 /s, and its impactor offset of 4 target smoothing lengths
         d["numerics"]["preset"] = "reference"
@@ -318,6 +324,33 @@ def sph(args):
           flush=True)
 
 
+# --- the stabilised target -----------------------------------------------------------------------
+
+def target(args):
+    """Profiles of the stabilised target: pyrotsph's from the first snapshot (t = 0) of an SPH
+    row's fragmentation.h5; OpenSPH's from a run whose fragmentation phase lasts 1 ms."""
+    sc = SCENES[args.scene]
+    n = args.particles or sc["n"]
+    w = 2.0 * np.pi / (sc["period_h"] * 3600.0) if sc["period_h"] else 0.0
+    if args.code == "opensph":
+        out = os.path.join(RUNS, args.scene, f"opensph-{args.label or 'preset'}_target")
+        keys = osph_keys(sc, n, args.osph)
+        keys.update(frag_time=1e-3, reac_time=1.0)
+        wall = run_osph(out, keys, args.threads)
+        st = states.load_state(os.path.join(out, "sph_handoff.csv"))
+        settings, version = keys, _osph_version()
+    else:
+        out = os.path.join(RUNS, args.scene, f"pyrotsph-{args.label or 'reference'}")
+        st = states.load_state(os.path.join(out, "fragmentation.h5"), 0)
+        settings, version, wall = json.load(open(os.path.join(out, "scene.json"))), _git_version(), float("nan")
+    prof = states.target_profiles(st, 0.5 * sc["D"], (0.0, 0.0, w))
+    row = dict(scene=args.scene, code=args.code, label=args.label or ("preset" if args.code == "opensph" else "reference"),
+               version=version, settings=settings, wall_s=wall, load=_load(), profiles=prof)
+    _append("target.jsonl", row)
+    print(json.dumps({k: row[k] for k in ("scene", "code", "label")} | {k: prof[k] for k in ("spin", "damaged_fraction")}
+                     | {"p_centre": prof["pressure"][0], "v_res_surface": prof["v_residual"][-1]}), flush=True)
+
+
 # --- tables ---------------------------------------------------------------------------------------
 
 def table(args):
@@ -396,10 +429,17 @@ def main(argv=None):
     b.add_argument("--days", type=float, default=5.0)
     b.add_argument("--ranks", type=int, default=2)
     b.add_argument("--threads", type=int, default=2)
+    t = sub.add_parser("target")
+    t.add_argument("scene", choices=sorted(SCENES))
+    t.add_argument("--code", choices=("pyrotsph", "opensph"), required=True)
+    t.add_argument("--particles", type=int)
+    t.add_argument("--label", help="pyrotsph: the SPH row whose t = 0 state is read")
+    t.add_argument("--osph", action="append")
+    t.add_argument("--threads", type=int, default=2)
     c = sub.add_parser("table")
     c.add_argument("--figure")
     args = ap.parse_args(argv)
-    {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "table": table}[args.cmd](args)
+    {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "target": target, "table": table}[args.cmd](args)
     return 0
 
 

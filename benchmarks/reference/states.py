@@ -172,3 +172,56 @@ def slice_plot(ax, st: dict, v_esc: float, half_width: float, lim: float, title:
     ax.set_ylabel("y [km]")
     ax.set_title(title, fontsize=9)
     return sc
+
+
+#: basalt (shared/REFERENCE.md section 1): the Tillotson constants of both codes
+BASALT = dict(rho0=2700.0, A=2.67e10, B=2.67e10, a=0.5, b=1.5, alpha=5.0, beta=5.0, u0=4.87e8,
+              u_iv=4.72e6, u_cv=1.82e7)
+
+
+def tillotson_pressure(rho, u, mat=BASALT):
+    """Tillotson pressure [Pa] (REFERENCE section 2: compressed, expanded and the interpolated
+    partial-vaporisation branch), from density [kg/m^3] and specific energy [J/kg]; one formula
+    for both codes' states (OpenSPH's hand-off files carry no pressure)."""
+    rho = np.asarray(rho, float)
+    u = np.asarray(u, float)
+    eta = rho / mat["rho0"]
+    mu = eta - 1.0
+    w = u / (mat["u0"] * eta**2) + 1.0
+    pc = (mat["a"] + mat["b"] / w) * rho * u + mat["A"] * mu + mat["B"] * mu**2
+    x = 1.0 / eta - 1.0
+    pe = mat["a"] * rho * u + (mat["b"] * rho * u / w + mat["A"] * mu * np.exp(-mat["beta"] * x)) * np.exp(-mat["alpha"] * x**2)
+    f = np.clip((u - mat["u_iv"]) / (mat["u_cv"] - mat["u_iv"]), 0.0, 1.0)
+    expanded = (rho < mat["rho0"]) & (u > mat["u_iv"])
+    p = np.where(expanded, (1.0 - f) * pc + f * pe, pc)
+    return np.where((rho < mat["rho0"]) & (u >= mat["u_cv"]), pe, p)
+
+
+def target_profiles(st: dict, radius: float, omega=(0.0, 0.0, 0.0), bins: int = 8) -> dict:
+    """The stabilised target (body 0) against radius: density / rho0, Tillotson pressure [Pa] and
+    the rms velocity residual |v - omega x r| [m/s] per radial shell (equal widths to the
+    radius), and its totals: the spin kept (L.z / I_zz) [rad/s], kinetic energy in the frame
+    rotating with omega [J], internal energy [J], the damaged mass fraction."""
+    tgt = st["body"] == 0
+    m, x, v = st["m"][tgt], st["x"][tgt], st["v"][tgt]
+    c = (m[:, None] * x).sum(0) / m.sum()
+    vc = (m[:, None] * v).sum(0) / m.sum()
+    d, u = x - c, v - vc
+    r = np.linalg.norm(d, axis=1)
+    w = np.asarray(omega, float)
+    res = np.linalg.norm(u - np.cross(w, d), axis=1)
+    p = tillotson_pressure(st["rho"][tgt], st["u"][tgt])
+    edges = np.linspace(0.0, radius, bins + 1)
+    out = dict(r_mid=[], rho_rel=[], pressure=[], v_residual=[])
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (r >= lo) & (r < hi)
+        out["r_mid"].append(0.5 * (lo + hi) / radius)
+        for key, val in (("rho_rel", st["rho"][tgt] / BASALT["rho0"]), ("pressure", p)):
+            out[key].append(float(np.average(val[sel], weights=m[sel])) if sel.any() else float("nan"))
+        out["v_residual"].append(float(np.sqrt(np.average(res[sel] ** 2, weights=m[sel]))) if sel.any() else float("nan"))
+    Lz = float((m * (d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])).sum())
+    Izz = float((m * (d[:, 0] ** 2 + d[:, 1] ** 2)).sum())
+    out.update(spin=Lz / Izz, spin_target=float(w[2]), ke_residual=0.5 * float((m * res**2).sum()),
+               internal_energy=float((m * st["u"][tgt]).sum()),
+               damaged_fraction=float(m[st["damage"][tgt] >= 0.999].sum() / m.sum()))
+    return out
