@@ -89,11 +89,11 @@ def main():
     w_hard = time.perf_counter() - t0
     f = hard.spheres.take(slice(None))
     allh = [f] + ([hard.escaped.spheres()] if len(hard.escaped) else [])
-    from pyrotsph.family import analysis
+    from pyrotsph import family
 
     m = np.concatenate([p.m for p in allh])
-    fr = analysis.fragments(m, np.concatenate([p.x for p in allh]), np.concatenate([p.v for p in allh]),
-                            radius=np.concatenate([p.r for p in allh]), omega=np.concatenate([p.omega for p in allh]))
+    fr = family.fragments(m, np.concatenate([p.x for p in allh]), np.concatenate([p.v for p in allh]),
+                          radius=np.concatenate([p.r for p in allh]), omega=np.concatenate([p.omega for p in allh]))
     out["hard"] = {"wall_s": w_hard, "lammps_wall_s": hard.wall, "steps": hard.steps, "lr_mass_fraction": fr.mass[0] / s.mass,
                    "lr_period_h": 2 * math.pi / np.linalg.norm(fr.spin[0]) / 3600 if np.linalg.norm(fr.spin[0]) else None,
                    "lr_axis_ratios": [1.0, 1.0], "fragments": len(fr), "counters": hard.counters}
@@ -116,8 +116,8 @@ def main():
     os.makedirs(res, exist_ok=True)
     lr_png(os.path.join(res, "granular_lr.png"), _join(allg), agg.labels)
     with open(os.path.join(res, "granular.json"), "w") as fh:
-        json.dump(analysis._jsonable(out), fh, indent=1)
-    print(json.dumps(analysis._jsonable(out), indent=1))
+        json.dump(family._jsonable(out), fh, indent=1)
+    print(json.dumps(family._jsonable(out), indent=1))
 
 
 def _join(parts):

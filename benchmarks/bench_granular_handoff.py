@@ -63,7 +63,7 @@ def main():
     from mpi4py import MPI
 
     from bench_granular import _join, lr_png
-    from pyrotsph.family import analysis
+    from pyrotsph import family
     from pyrotsph.family.aggregates import aggregates
     from pyrotsph.phases.granular import design, run_granular, separate
     from pyrotsph.phases.nbody import run_reaccumulation
@@ -101,7 +101,7 @@ def main():
     w_hard = time.perf_counter() - t0
     allh = [hard.spheres] + ([hard.escaped.spheres()] if len(hard.escaped) else [])
     h = _join(allh)
-    fr = analysis.fragments(h.m, h.x, h.v, radius=h.r, omega=h.omega)
+    fr = family.fragments(h.m, h.x, h.v, radius=h.r, omega=h.omega)
     ah, _ = aggregates(h.m, h.x, h.v, h.r, h.omega)  # touching/overlapping spheres as one body
     wa = float(np.linalg.norm(ah.spin[0]))
     out["hard"] = {"wall_s": w_hard, "lammps_wall_s": hard.wall, "steps": hard.steps, **bodies_summary(fr, s.mass),
@@ -113,13 +113,13 @@ def main():
                                      "lr_period_h": 2 * math.pi / wa / 3600 if wa else None,
                                      "lr_axis_ratios": ah.axis_ratios[0].tolist(), "bodies": len(ah)}}
     if rank == 0:
-        print(json.dumps(analysis._jsonable(out["hard"]), indent=1), flush=True)
+        print(json.dumps(family._jsonable(out["hard"]), indent=1), flush=True)
 
     if a.hard_only:  # re-run the hard mode only, keep the granular results of the JSON
         if rank == 0:
             with open(a.out + ".json") as fh:
                 old = json.load(fh)
-            old["hard"] = analysis._jsonable(out["hard"])
+            old["hard"] = family._jsonable(out["hard"])
             old["cost_ratio_granular_over_hard"] = old["granular"]["wall_s"] / w_hard
             with open(a.out + ".json", "w") as fh:
                 json.dump(old, fh, indent=1)
@@ -143,8 +143,8 @@ def main():
         os.makedirs(os.path.dirname(a.out), exist_ok=True)
         lr_png(a.out + "_lr.png", gg, agg.labels)
         with open(a.out + ".json", "w") as fh:
-            json.dump(analysis._jsonable(out), fh, indent=1)
-        print(json.dumps(analysis._jsonable(out), indent=1))
+            json.dump(family._jsonable(out), fh, indent=1)
+        print(json.dumps(family._jsonable(out), indent=1))
 
 
 if __name__ == "__main__":

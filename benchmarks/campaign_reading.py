@@ -24,7 +24,7 @@ import sys
 
 import numpy as np
 
-from pyrotsph.family import analysis
+from pyrotsph import family
 from pyrotsph.studies.campaign import read_table
 
 
@@ -66,7 +66,7 @@ def main(argv=None):
             for key in ("delta_omega", "mu_ej"):
                 v = np.array(tab[key][f"{p:g}"])
                 ok = np.isfinite(v)
-                avg[key] = analysis.angle_average(np.array(angs)[ok], v[ok]) if ok.sum() >= 2 else math.nan
+                avg[key] = family.angle_average(np.array(angs)[ok], v[ok]) if ok.sum() >= 2 else math.nan
             tab["angle_average"][f"{p:g}"] = avg
         print("\nangle averages (Eq. 24): P/Pcrit  <delta_omega> [rad/s]  <mu_ej>")
         for p in ps:
@@ -82,7 +82,7 @@ def main(argv=None):
                                           "delta_omega": [_f(still[-a]["delta_omega_rad_s"]), _f(still[a]["delta_omega_rad_s"])]}
                                for a in pairs}
         sa = sorted(still)
-        bias = analysis.angle_average(np.array(sa), np.array([_f(still[a]["delta_omega_rad_s"]) for a in sa])) \
+        bias = family.angle_average(np.array(sa), np.array([_f(still[a]["delta_omega_rad_s"]) for a in sa])) \
             if len(sa) >= 2 else math.nan
         tab["still_angle_average_delta_omega"] = bias
         print(f"\nstill target, mirror pairs (-phi | +phi): " + "; ".join(

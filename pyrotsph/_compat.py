@@ -1,5 +1,6 @@
 """The module names of pyrotsph 0.1's flat layout (``pyrotsph.nbody``, ``pyrotsph.analysis``, ...),
-kept importable for one release: each is an alias of its new module, with a DeprecationWarning.
+and of modules since split into packages (``pyrotsph.family.analysis``), kept importable for one
+release: each is an alias of its new module, with a DeprecationWarning.
 """
 import importlib
 import importlib.abc
@@ -14,21 +15,30 @@ MOVED = {
     "_mpi": "engine._mpi", "_plugin": "engine._plugin",
     "stabilize": "phases.stabilize", "fragment": "phases.fragment", "handoff": "phases.handoff",
     "nbody": "phases.nbody", "granular": "phases.granular", "results": "phases.end_state",
-    "analysis": "family.analysis", "aggregates": "family.aggregates", "plots": "family.plots",
+    "analysis": "family", "aggregates": "family.aggregates", "plots": "family.plots",
     "campaign": "studies.campaign", "campaign_plots": "studies.campaign_plots",
     "accuracy": "studies.accuracy",
 }
 
+#: module split into a package -> the package (full names): the package re-exports the names
+SPLIT = {"pyrotsph.family.analysis": "pyrotsph.family"}
+
+
+def _new_name(fullname):
+    head, _, tail = fullname.partition(".")
+    if head == "pyrotsph" and tail in MOVED:
+        return "pyrotsph." + MOVED[tail]
+    return SPLIT.get(fullname)
+
 
 class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def find_spec(self, fullname, path=None, target=None):
-        head, _, tail = fullname.partition(".")
-        if head == "pyrotsph" and tail in MOVED:
+        if _new_name(fullname) is not None:
             return importlib.util.spec_from_loader(fullname, self)
         return None
 
     def create_module(self, spec):
-        new = "pyrotsph." + MOVED[spec.name.partition(".")[2]]
+        new = _new_name(spec.name)
         warnings.warn(f"{spec.name} is now {new}; the old name goes in the next release",
                       DeprecationWarning, stacklevel=3)
         return importlib.import_module(new)

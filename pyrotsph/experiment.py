@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .family import analysis
+from . import family
 from . import budgets, physics
 from .phases import end_state
 from .phases.handoff import handoff
@@ -99,7 +99,7 @@ def _with_reference(d, d_ref, out):
     m_ej, m_ref = d["ejected"]["ejected_mass"], d_ref["ejected"]["ejected_mass"]
     mu, why = None, None
     if m_ref > 0:
-        mu = float(analysis.ejected_mass_ratio(m_ej, m_ref))
+        mu = float(family.ejected_mass_ratio(m_ej, m_ref))
     else:
         why = "the stationary reference ejected no mass (only the largest remnant is left)"
     d["ejected_mass_ratio"] = {"mu_ej": mu, "ejected_mass": m_ej, "ejected_mass_stationary": m_ref,
@@ -243,7 +243,7 @@ def _analyse(scene, st, out):
 
         agg, frags = aggregates(m, x, v, r, w)
     else:
-        frags = analysis.fragments(m, x, v, radius=r, omega=w)
+        frags = family.fragments(m, x, v, radius=r, omega=w)
     omega_t = float(np.linalg.norm(scene.omega))
     axis = np.asarray(scene.target.spin_axis, float)
     axis = axis / np.linalg.norm(axis)
@@ -255,8 +255,8 @@ def _analyse(scene, st, out):
                                       scene.impactor.speed, impactor_density=rho0)
         l_imp = geo.angular_momentum
     # M_tot: the SPH mass at the hand-off, which already holds the vapour removed there
-    summ = analysis.summarize(frags, total_mass=st.sph_mass, target_omega=omega_t, axis=axis,
-                              l_target=I_t * omega_t if l_imp is not None else None, l_impactor=l_imp)
+    summ = family.summarize(frags, total_mass=st.sph_mass, target_omega=omega_t, axis=axis,
+                            l_target=I_t * omega_t if l_imp is not None else None, l_impactor=l_imp)
     d = summ.to_dict()
     d["ejected_mass_ratio"] = None
     d["undefined"]["ejected_mass_ratio"] = (
@@ -325,11 +325,11 @@ def _write_family(path, frags, d):
                   "moment_of_inertia", "n_members"):
             if hasattr(frags, k):
                 g.create_dataset(k, data=np.asarray(getattr(frags, k)))
-        s = analysis.sfd(frags)
+        s = family.sfd(frags)
         f.create_dataset("sfd/diameter", data=np.asarray(s.diameter))
         f.create_dataset("sfd/count", data=np.asarray(s.count))
         f.attrs["summary"] = _dumps(d)
 
 
 def _dumps(d, **kw):
-    return json.dumps(analysis._jsonable(d), default=end_state._json_default, allow_nan=False, **kw)
+    return json.dumps(family._jsonable(d), default=end_state._json_default, allow_nan=False, **kw)

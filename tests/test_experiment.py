@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pyrotsph import cli, experiment
-from pyrotsph.family import analysis
+from pyrotsph import family as analysis
 from pyrotsph.experiment import run_experiment
 from pyrotsph.scene import load_scene, scene_from_dict
 

@@ -1,11 +1,11 @@
 """Fragments as aggregates of touching spheres (the granular reaccumulation's bodies).
 
-    agg, frags = aggregates(m, x, v, r, omega)     # frags: analysis.Fragments of the aggregates
+    agg, frags = aggregates(m, x, v, r, omega)     # frags: family.Fragments of the aggregates
     agg.axis_ratios[0], agg.bulk_density[0], agg.porosity[0], agg.spin[0]
 
 Bodies are the connected sets of the contact graph: spheres i, j are linked when
 |x_i - x_j| <= (1 + tolerance) (r_i + r_j) (friends-of-friends at contact distance,
-:func:`pyrotsph.family.analysis.friends_of_friends`). Per body (d_i = x_i - X, u_i = v_i - V):
+:func:`pyrotsph.family.friends_of_friends`). Per body (d_i = x_i - X, u_i = v_i - V):
 
 * inertia tensor I = sum [m_i (|d_i|^2 1 - d_i d_i^T) + 0.4 m_i r_i^2 1] about the centre of mass;
 * angular momentum L = sum [m_i d_i x u_i + 0.4 m_i r_i^2 omega_i]; spin omega = I^-1 L
@@ -15,9 +15,9 @@ Bodies are the connected sets of the contact graph: spheres i, j are linked when
   c^2 = 5 (I1 + I2 - I3) / (2 M); axis ratios b/a, c/a;
 * bulk density M / (4/3 pi a b c); grain density M / sum(4/3 pi r_i^3); macro-porosity
   1 - bulk / grain; equivalent diameter (6 V / pi)^(1/3) of the grains' volume (as
-  :func:`pyrotsph.family.analysis.fragments`).
+  :func:`pyrotsph.family.fragments`).
 
-Pure numpy/scipy, SI units, sorted by mass as :class:`pyrotsph.family.analysis.Fragments` (index 0 is
+Pure numpy/scipy, SI units, sorted by mass as :class:`pyrotsph.family.Fragments` (index 0 is
 the largest remnant).
 """
 from __future__ import annotations
@@ -28,7 +28,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from . import analysis
+from ._util import _jsonable
+from .fragments import Fragments, fragments, friends_of_friends
 
 
 @dataclasses.dataclass
@@ -64,7 +65,7 @@ class Aggregates:
     def body(self, k: int = 0) -> dict:
         """JSON-able dict of body ``k`` (0: the largest remnant)."""
         d = {f.name: getattr(self, f.name)[k] for f in dataclasses.fields(self) if f.name != "labels"}
-        d = analysis._jsonable(d)
+        d = _jsonable(d)
         d["units"] = dict(self.UNITS)
         return d
 
@@ -74,19 +75,19 @@ def contact_labels(position, radius, tolerance: float = 0.01) -> np.ndarray:
     r = np.asarray(radius, float)
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise ValueError(f"tolerance: must be >= 0, got {tolerance!r}")
-    return analysis.friends_of_friends(position, 2.0 * (1.0 + tolerance) * r)
+    return friends_of_friends(position, 2.0 * (1.0 + tolerance) * r)
 
 
 def aggregates(mass, position, velocity, radius, omega=None, *, tolerance: float = 0.01,
-               labels=None) -> tuple[Aggregates, analysis.Fragments]:
-    """Bodies of touching spheres; returns (:class:`Aggregates`, :class:`pyrotsph.family.analysis.Fragments`)
+               labels=None) -> tuple[Aggregates, Fragments]:
+    """Bodies of touching spheres; returns (:class:`Aggregates`, :class:`pyrotsph.family.Fragments`)
     in the same order. The Fragments (for the SFD, the largest remnant and the summary) carry the
     tensor spin I^-1 L. ``labels`` (N,) gives the grouping directly instead of the contact graph."""
     m = np.asarray(mass, float)
     x = np.asarray(position, float)
     r = np.asarray(radius, float)
     lab = contact_labels(x, r, tolerance) if labels is None else np.asarray(labels)
-    frags = analysis.fragments(m, x, velocity, radius=r, omega=omega, labels=lab)
+    frags = fragments(m, x, velocity, radius=r, omega=omega, labels=lab)
     v = np.asarray(velocity, float)
     w = np.zeros_like(x) if omega is None else np.asarray(omega, float)
     g = frags.labels

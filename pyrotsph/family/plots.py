@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 
-from . import analysis
+from .sfd import sfd
 from ..engine.sph_output import read_diagnostics, read_snapshot
 
 
@@ -16,7 +16,7 @@ def write_plots(out, frags, results_file):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    s = analysis.sfd(frags)
+    s = sfd(frags)
     fig, ax = plt.subplots(figsize=(5, 4))
     ax.loglog(np.asarray(s.diameter) / 1e3, s.count, drawstyle="steps-post")
     ax.set_xlabel("D [km]")

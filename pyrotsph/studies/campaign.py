@@ -38,7 +38,7 @@ try:  # Python >= 3.11
 except ImportError:  # pragma: no cover
     import tomli as tomllib
 
-from ..family import analysis
+from .. import family
 from .. import physics
 from ..scene import MATERIAL_KEYS, Scene, SceneError, _SECTIONS, scene_from_dict
 
@@ -633,7 +633,7 @@ def sfd_slope(diameters, min_points=3):
     d = np.sort(d[np.isfinite(d) & (d > 0)])[::-1]
     if len(d) < 2:
         return math.nan
-    s = analysis.sfd(d)
+    s = family.sfd(d)
     keep = (np.arange(len(s.diameter)) >= 1) & (s.diameter >= 2.0 * d[-1])
     x, y = np.log10(s.diameter[keep]), np.log10(s.count[keep])
     if len(np.unique(x)) < min_points:
@@ -702,7 +702,7 @@ def aggregate(campaign: Campaign, write=True):
         t = by_id.get(r["still_id"])
         if t is not None and np.isfinite(r["ejected_mass_kg"]) and np.isfinite(t["ejected_mass_kg"]) \
                 and t["ejected_mass_kg"] > 0 and r["ejected_mass_kg"] >= 0:
-            r["mu_ej"] = analysis.ejected_mass_ratio(r["ejected_mass_kg"], t["ejected_mass_kg"])
+            r["mu_ej"] = family.ejected_mass_ratio(r["ejected_mass_kg"], t["ejected_mass_kg"])
     if write:
         os.makedirs(campaign.out, exist_ok=True)
         _write_csv(campaign.csv_file, rows)

@@ -8,7 +8,7 @@
                              (Eq. 24, Fig. 8); the numbers also in angle_average_D<D>km.csv
 
 Only finished rows with finite values are drawn; an angle average uses the angles with a finite
-value at that period and energy (weights renormalised by :func:`pyrotsph.family.analysis.angle_average`).
+value at that period and energy (weights renormalised by :func:`pyrotsph.family.angle_average`).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import os
 
 import numpy as np
 
-from ..family import analysis
+from .. import family
 
 
 def _finite(x):
@@ -85,7 +85,7 @@ def write_campaign_plots(rows, sfds, folder):
                     d = np.asarray(sfds.get(r["id"], []), dtype=float)
                     if len(d) == 0:
                         continue
-                    s = analysis.sfd(d)
+                    s = family.sfd(d)
                     still = not np.isfinite(r["period_over_pcrit"])
                     ax.loglog(s.diameter / 1e3, s.count, drawstyle="steps-post", color="k" if still else None,
                               lw=1.6 if still else 1.0, label=_plabel(r))
@@ -146,7 +146,7 @@ def write_campaign_plots(rows, sfds, folder):
                     ang = [r["angle_deg"] for r in sel]
                     if not sel or not np.any(np.abs(np.sin(2 * np.radians(ang))) > 1e-12):
                         continue
-                    avg = analysis.angle_average(ang, [r[col] for r in sel])
+                    avg = family.angle_average(ang, [r[col] for r in sel])
                     xs.append(p)
                     ys.append(avg)
                     avg_rows.append({"impactor_diameter_m": e[0], "speed_m_s": e[1],

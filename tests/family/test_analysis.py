@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
 
-from pyrotsph.family import analysis as an
+from pyrotsph import family as an
 from pyrotsph import physics as ph
 
 
