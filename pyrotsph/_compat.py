@@ -16,12 +16,13 @@ MOVED = {
     "stabilize": "phases.stabilize", "fragment": "phases.fragment", "handoff": "phases.handoff",
     "nbody": "phases.nbody", "granular": "phases.granular", "results": "phases.end_state",
     "analysis": "family", "aggregates": "family.aggregates", "plots": "family.plots",
-    "campaign": "studies.campaign", "campaign_plots": "studies.campaign_plots",
+    "campaign": "studies.campaign", "campaign_plots": "studies.campaign.plots",
     "accuracy": "studies.accuracy",
 }
 
-#: module split into a package -> the package (full names): the package re-exports the names
-SPLIT = {"pyrotsph.family.analysis": "pyrotsph.family"}
+#: module split into a package (or moved into one) -> its new module (full names)
+SPLIT = {"pyrotsph.family.analysis": "pyrotsph.family",
+         "pyrotsph.studies.campaign_plots": "pyrotsph.studies.campaign.plots"}
 
 
 def _new_name(fullname):
