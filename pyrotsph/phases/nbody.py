@@ -390,6 +390,55 @@ def lammps_and_workdir(lmp, workdir, prefix: str, *, screen=False, log=None):
     return lmp, own, workdir, tmpdir
 
 
+@dataclasses.dataclass
+class _Run:
+    """What the chunk loop of one N-body run reads (the arguments, SI units, times in s)."""
+
+    lmp: object
+    comm: object
+    G: float
+    gravity: str | None
+    dt: float | None
+    dt_factor: float
+    dt_max: float | None
+    chunk: int
+    search: str
+    growth: float
+    skin: float | None
+    balance: bool  # rcb balance between chunks (2+ ranks)
+    escape_energy: str
+    escape_early: bool
+    r90: float  # radius about the centre of mass that holds 90 % of the initial mass [m]
+    r_esc: float
+    r_early: float
+    t_end: float
+    quiet: float | None  # quiet_periods orbital periods [s]
+    quiet_periods: float | None
+    checkpoint: str | None
+    checkpoint_every: float
+    fp: str  # fingerprint of the initial spheres
+    callback: object
+
+
+@dataclasses.dataclass
+class _Loop:
+    """What changes from chunk to chunk (what a checkpoint holds)."""
+
+    mass_initial: float
+    escaped: Escaped
+    history: list
+    t: float = 0.0
+    steps: int = 0
+    chunks: int = 0
+    wall: float = 0.0
+    next_dt: float | None = None
+    t_change: float = 0.0  # when the last merge, bounce or escape happened [s]
+    offset: dict = dataclasses.field(default_factory=lambda: {k: 0.0 for k in COUNTERS})
+    n_esc0: int = 0  # escaped before the first chunk
+    end_reason: str = "end time"
+    t_ck: float = 0.0  # wall clock of the last checkpoint
+
+
 def run_reaccumulation(spheres: Spheres, t_end: float | None = None, *, G: float = G_SI, merge: dict | None = None,
                        gravity: str | None = "tree", theta: float = 0.5, order: int = 2,
                        dt: float | None = None, dt_factor: float = 0.2, dt_max: float | None = 10.0,
@@ -427,191 +476,285 @@ def run_reaccumulation(spheres: Spheres, t_end: float | None = None, *, G: float
     is written (:func:`save_result`). progress: a tqdm bar on rank 0.
     callback(history_entry, lmp) is called after every chunk (on every rank).
     """
-    from ..engine import commands as C
-    from ..engine.sph_run import _log, _progress
-
     merge = dict(merge or {})
     _check(spheres, t_end, merge, gravity, escape_energy, dt, dt_factor, dt_max, chunk, escape_radius, G, growth,
            search, quiet_periods, checkpoint_every)
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
-    s0 = spheres
-    M0 = s0.m.sum()
-    xc0 = (s0.m[:, None] * s0.x).sum(0) / M0
-    d0 = np.linalg.norm(s0.x - xc0, axis=1) + s0.r
-    by_d = np.argsort(d0, kind="stable")
-    r90 = float(d0[by_d][min(np.searchsorted(np.cumsum(s0.m[by_d]), 0.9 * M0), len(s0) - 1)])
-    r_esc = float(escape_radius) if escape_radius is not None else 5.0 * r90
-    r_early = 2.0 * r90
-    t_dyn = dynamical_time(s0, G)
+    r90 = _mass_radius_90(spheres)
+    t_dyn = dynamical_time(spheres, G)
     auto = t_end is None
-    t_end = default_length(s0, G) if auto else float(t_end)
-    quiet = None if quiet_periods is None else float(quiet_periods) * 2.0 * math.pi * t_dyn
-
-    fp = _fingerprint(s0)
+    t_end = default_length(spheres, G) if auto else float(t_end)
+    fp = _fingerprint(spheres)
     ck = _load_checkpoint(checkpoint, fp) if (checkpoint and resume and comm.rank == 0) else None
     ck = comm.bcast(ck, root=0)  # rank 0's reading decides for all
-
+    start = spheres if ck is None else ck[1]
     lmp, own, workdir, tmpdir = lammps_and_workdir(lmp, workdir, "pyrotsph_nb_", screen=screen, log=log)
+    run = _Run(lmp=lmp, comm=comm, G=G, gravity=gravity, dt=dt, dt_factor=dt_factor, dt_max=dt_max, chunk=chunk,
+               search=search, growth=growth, skin=skin, balance=balance and comm.size > 1,
+               escape_energy=escape_energy, escape_early=escape_early, r90=r90,
+               r_esc=float(escape_radius) if escape_radius is not None else 5.0 * r90, r_early=2.0 * r90,
+               t_end=t_end, quiet=None if quiet_periods is None else float(quiet_periods) * 2.0 * math.pi * t_dyn,
+               quiet_periods=quiet_periods, checkpoint=checkpoint, checkpoint_every=checkpoint_every, fp=fp,
+               callback=callback)
+    datafile = _load_spheres(run, workdir, spheres, start, ck, merge=merge, theta=theta, order=order)
+    loop = _fresh_loop(run, spheres) if ck is None else _resumed_loop(run, ck, checkpoint, start)
+    _log_plan(run, auto, merge)
+    final = _chunks(run, loop, progress)
+    return _finish(run, loop, final, own=own, tmpdir=tmpdir, datafile=datafile, result=result)
+
+
+def _mass_radius_90(s: Spheres) -> float:
+    """Radius [m] about the centre of mass of ``s`` within which (sphere centre distance plus
+    radius) 90 % of the mass lies."""
+    M0 = s.m.sum()
+    xc0 = (s.m[:, None] * s.x).sum(0) / M0
+    d0 = np.linalg.norm(s.x - xc0, axis=1) + s.r
+    by_d = np.argsort(d0, kind="stable")
+    return float(d0[by_d][min(np.searchsorted(np.cumsum(s.m[by_d]), 0.9 * M0), len(s) - 1)])
+
+
+def _load_spheres(run: _Run, workdir, s0: Spheres, start: Spheres, ck, *, merge, theta, order) -> str:
+    """Write ``start`` to the data file (rank 0), read it, set up the physics and overwrite the
+    atoms with the exact values; returns the data file's path."""
+    from ..engine import commands as C
+
+    lmp, comm = run.lmp, run.comm
     datafile = os.path.join(workdir, "nbody_start.data")
-    start = s0 if ck is None else ck[1]
     if comm.rank == 0:
         os.makedirs(workdir, exist_ok=True)
         write_nbody_data(datafile, start, ntypes=max(int(s0.type.max()), int(start.type.max())))
     comm.Barrier()
-
-    cmds = C.nbody_setup(datafile, tiled=balance and comm.size > 1)
-    cmds += C.nbody_physics(G=G, gravity=gravity, theta=theta, order=order, merge=merge, search=search,
-                            growth=growth, absorbed=0.0 if ck is None else float(ck[0]["counters"]["absorbed_mass"]))
+    cmds = C.nbody_setup(datafile, tiled=run.balance)
+    cmds += C.nbody_physics(G=run.G, gravity=run.gravity, theta=theta, order=order, merge=merge, search=run.search,
+                            growth=run.growth,
+                            absorbed=0.0 if ck is None else float(ck[0]["counters"]["absorbed_mass"]))
     for c in cmds:
         lmp.command(c)
     _place_exact(lmp, start)
+    return datafile
 
-    offset = {k: 0.0 for k in COUNTERS}
-    if ck is None:
-        mass_initial = float(M0)
-        escaped = Escaped()
-        history = []
-        t, steps, chunks, wall = 0.0, 0, 0, 0.0
-        next_dt, t_change = None, 0.0
-        # fragments that are already escaping at the hand-off leave before the first run
-        cur = _gather_spheres(lmp)
-        out = find_escapers(cur, r_esc, G, escape_energy)
-        if out.any():
-            escaped.add(cur.take(out), t)
-            _flag_and_delete(lmp, set(cur.id[out].tolist()))
-    else:
-        meta, _, escaped = ck
-        mass_initial, t, steps, chunks, wall = (float(meta["mass_initial"]), float(meta["t"]), int(meta["steps"]),
-                                                int(meta["chunks"]), float(meta["wall"]))
-        history, next_dt, t_change = list(meta["history"]), meta["next_dt"], float(meta.get("t_change", t))
-        offset = {k: float(meta["counters"][k]) for k in COUNTERS}
-        lmp.command(C.reset_step(int(meta.get("lammps_step", steps))))
-        _log(f"N-body phase resumed from {checkpoint} at t = {t:.6g} s ({len(start)} spheres, {steps} steps)")
+
+def _fresh_loop(run: _Run, s0: Spheres) -> _Loop:
+    """The loop state at the hand-off: fragments that are already escaping leave before the first run."""
+    loop = _Loop(mass_initial=float(s0.m.sum()), escaped=Escaped(), history=[])
+    _remove_escapers(run, loop, _gather_spheres(run.lmp), early=False)
+    return loop
+
+
+def _resumed_loop(run: _Run, ck, checkpoint, start: Spheres) -> _Loop:
+    """The loop state of a checkpoint; LAMMPS's step counter continues from it."""
+    from ..engine import commands as C
+    from ..engine.sph_run import _log
+
+    meta, _, escaped = ck
+    loop = _Loop(mass_initial=float(meta["mass_initial"]), escaped=escaped, history=list(meta["history"]),
+                 t=float(meta["t"]), steps=int(meta["steps"]), chunks=int(meta["chunks"]), wall=float(meta["wall"]))
+    loop.next_dt, loop.t_change = meta["next_dt"], float(meta.get("t_change", loop.t))
+    loop.offset = {k: float(meta["counters"][k]) for k in COUNTERS}
+    run.lmp.command(C.reset_step(int(meta.get("lammps_step", loop.steps))))
+    _log(f"N-body phase resumed from {checkpoint} at t = {loop.t:.6g} s ({len(start)} spheres, {loop.steps} steps)")
+    return loop
+
+
+def _log_plan(run: _Run, auto: bool, merge: dict):
+    from ..engine.sph_run import _log
+
+    t_end, quiet, dt = run.t_end, run.quiet, run.dt
     _log(f"N-body phase: until t = {t_end:.6g} s ({t_end / 86400:.3g} days; "
          f"{'automatic: 5 days x sqrt(R^3/GM) / basalt' if auto else 'given'}), "
-         + (f"or quiet for {quiet_periods:g} orbital periods ({quiet:.4g} s); " if quiet else "")
-         + f"dt = {'%g s' % dt if dt else '%g sqrt(r/|a|) <= %s s' % (dt_factor, dt_max)}, search {search}, "
-           f"overlap {merge.get('overlap', 'pass')}, f_v {merge.get('f_v', 1.0):g}")
+         + (f"or quiet for {run.quiet_periods:g} orbital periods ({quiet:.4g} s); " if quiet else "")
+         + f"dt = {'%g s' % dt if dt else '%g sqrt(r/|a|) <= %s s' % (run.dt_factor, run.dt_max)}, "
+           f"search {run.search}, overlap {merge.get('overlap', 'pass')}, f_v {merge.get('f_v', 1.0):g}")
 
-    def counters_now():
-        c = _counters(lmp, "nb_merge")
-        for k in COUNTERS:
-            if k not in ("max_radius", "reach", "absorbed_mass"):  # the fix continues that one itself
-                c[k] += offset[k]
-        return c
 
-    bar = _progress(t_end, "reaccumulation", progress)
-    bar.update(t)
-    t_ck = _time.perf_counter()
-    end_reason = "end time"
-    tol = 1e-12 * float(t_end)
-    n_esc0 = len(escaped)
+def _counters_now(run: _Run, loop: _Loop) -> dict:
+    """fix rotsph/merge's counters plus those of the runs before a resume."""
+    c = _counters(run.lmp, "nb_merge")
+    for k in COUNTERS:
+        if k not in ("max_radius", "reach", "absorbed_mass"):  # the fix continues that one itself
+            c[k] += loop.offset[k]
+    return c
+
+
+def _end_reason(run: _Run, loop: _Loop, cur: Spheres) -> str | None:
+    """Which rule ends the phase before the next chunk (None: none does)."""
+    if loop.t >= run.t_end - 1e-12 * run.t_end:
+        return f"end time {run.t_end:.6g} s reached"
+    if len(cur) < 2:
+        return "one sphere left"
+    if run.quiet is not None and loop.t - loop.t_change >= run.quiet:
+        return f"nothing changed for {run.quiet_periods:g} orbital periods ({loop.t - loop.t_change:.4g} s)"
+    return None
+
+
+def _chunks(run: _Run, loop: _Loop, progress: bool) -> Spheres:
+    """Chunks until a rule ends the phase (``loop.end_reason``); returns the spheres left."""
+    from ..engine.sph_run import _progress
+
+    bar = _progress(run.t_end, "reaccumulation", progress)
+    bar.update(loop.t)
+    loop.t_ck = _time.perf_counter()
+    loop.n_esc0 = len(loop.escaped)
     while True:
-        cur = _gather_spheres(lmp)
-        if t >= t_end - tol:
-            end_reason = f"end time {t_end:.6g} s reached"
+        cur = _gather_spheres(run.lmp)
+        reason = _end_reason(run, loop, cur)
+        if reason is not None:
+            loop.end_reason = reason
             break
-        if len(cur) < 2:
-            end_reason = "one sphere left"
-            break
-        if quiet is not None and t - t_change >= quiet:
-            end_reason = f"nothing changed for {quiet_periods:g} orbital periods ({t - t_change:.4g} s)"
-            break
-        if dt is not None:
-            step = float(dt)
-        elif next_dt is not None:
-            step = float(next_dt)
-        else:
-            if gravity is not None:
-                lmp.command("run 0 post no")  # forces at the start
-            step = gravity_time_step(cur, _accelerations(lmp), dt_factor, dt_max) if gravity is not None else \
-                float(dt_max or t_end)
-        left = t_end - t
-        vmax = float(np.max(np.linalg.norm(cur.v, axis=1)))
-        # short chunks while unbound spheres are about (escapers are removed between chunks): the
-        # fastest of them moves at most r90 per chunk
-        unb = find_escapers(cur, 0.0, G, "inside") if len(cur) > 1 else np.zeros(len(cur), bool)
-        v_unb = float(np.max(np.linalg.norm(cur.v[unb] - cur.momentum / cur.mass, axis=1))) if unb.any() else 0.0
-        n_cap = int(min(int(chunk), max(10, math.ceil(r90 / max(v_unb * step, 1e-300)))))
-        n = int(min(n_cap, math.ceil(left / step - 1e-9)))
-        n = max(n, 1)
-        if n * step > left:
-            step = left / n
-        if search == "list":
-            sk = float(skin) if skin is not None else max(16.0 * vmax * step, 0.05 * float(np.median(cur.r)))
-            reach = 2.0 * float(growth) * float(cur.r.max()) + sk
-            ext = np.ptp(cur.x, axis=0)
-            nsq = len(cur) <= 256 or float(ext.min()) < reach / 50.0
-            ncmd = C.nbody_neighbors(sk, nsq=nsq, binsize=max(reach, float(ext.max()) / 200.0),
-                                     one=max(2000, len(cur) + 16))
-        else:
-            # no neighbour lists: the skin only sets the ghost shell (unused by our fixes)
-            ncmd = C.nbody_neighbors(float(skin) if skin is not None else float(np.median(cur.r)), nsq=True)
-        for c in ncmd:
-            lmp.command(c)
-        s_before = int(lmp.get_thermo("step"))
-        n_start = len(cur)
-        t0 = _time.perf_counter()
-        for c in C.nbody_chunk(step, n, balance=balance and comm.size > 1):
-            lmp.command(c)
-        w_run = _time.perf_counter() - t0
-        wall += w_run
-        done = int(lmp.get_thermo("step")) - s_before
-        t += done * step
-        steps += done
-        chunks += 1
-        bar.update(done * step)
-        # absorbed spheres: their mass is already in the survivors
-        for c in C.nbody_delete("nb_dead"):
-            lmp.command(c)
-        cur = _gather_spheres(lmp)
-        out = find_escapers(cur, r_esc, G, escape_energy)
-        if escape_early and len(cur) > 1:
-            out |= _receding_escapers(cur, r_early, G)
-        if out.any():
-            escaped.add(cur.take(out), t)
-            _flag_and_delete(lmp, set(cur.id[out].tolist()))
-            cur = cur.take(~out)
-        cnt = counters_now()
-        events = [cnt["merges"], cnt["bounces"], len(escaped)]
-        if events != (history[-1]["events"] if history else [0.0, 0.0, n_esc0]):
-            t_change = t
-        next_dt = (gravity_time_step(cur, _accelerations(lmp), dt_factor, dt_max)
-                   if (dt is None and gravity is not None and len(cur)) else None)
-        history.append(dict(t=t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run,
-                            largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(escaped),
-                            merges=cnt["merges"], events=events))
-        bar.set_postfix(spheres=len(cur), merges=int(cnt["merges"]), escaped=len(escaped))
-        if callback is not None:
-            callback(history[-1], lmp)
-        if checkpoint and comm.rank == 0 and _time.perf_counter() - t_ck >= float(checkpoint_every):
-            meta = dict(kind="pyrotsph nbody checkpoint", version=CHECKPOINT_VERSION, fingerprint=fp, t=t,
-                        steps=steps, chunks=chunks, wall=wall, mass_initial=mass_initial, counters=cnt,
-                        history=history, next_dt=next_dt, t_change=t_change,
-                        lammps_step=int(lmp.get_thermo("step")), t_end=t_end)
-            _write_npz(checkpoint, meta, _arrays(cur, escaped))
-            t_ck = _time.perf_counter()
+        _chunk(run, loop, cur, bar)
     bar.close()
-    final = cur
-    counters = counters_now()
-    if own:
-        lmp.close()
+    return cur
+
+
+def _chunk(run: _Run, loop: _Loop, cur: Spheres, bar):
+    """One chunk: its step and length, the neighbour settings, the run; then the absorbed and
+    escaping spheres leave and the chunk is recorded (history, callback, checkpoint)."""
+    from ..engine import commands as C
+
+    step, n = _chunk_size(run, loop, cur)
+    _set_neighbours(run, cur, step)
+    n_start = len(cur)
+    done, w_run = _run_steps(run, loop, step, n, bar)
+    for c in C.nbody_delete("nb_dead"):  # absorbed spheres: their mass is already in the survivors
+        run.lmp.command(c)
+    cur = _remove_escapers(run, loop, _gather_spheres(run.lmp), early=run.escape_early)
+    cnt = _counters_now(run, loop)
+    events = [cnt["merges"], cnt["bounces"], len(loop.escaped)]
+    if events != (loop.history[-1]["events"] if loop.history else [0.0, 0.0, loop.n_esc0]):
+        loop.t_change = loop.t
+    loop.next_dt = (gravity_time_step(cur, _accelerations(run.lmp), run.dt_factor, run.dt_max)
+                    if (run.dt is None and run.gravity is not None and len(cur)) else None)
+    loop.history.append(dict(t=loop.t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run,
+                             largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(loop.escaped),
+                             merges=cnt["merges"], events=events))
+    bar.set_postfix(spheres=len(cur), merges=int(cnt["merges"]), escaped=len(loop.escaped))
+    if run.callback is not None:
+        run.callback(loop.history[-1], run.lmp)
+    _maybe_checkpoint(run, loop, cur, cnt)
+
+
+def _first_step(run: _Run, loop: _Loop, cur: Spheres) -> float:
+    """The time step [s] of the next chunk: fixed, chosen at the end of the last chunk, or from
+    the forces now."""
+    if run.dt is not None:
+        return float(run.dt)
+    if loop.next_dt is not None:
+        return float(loop.next_dt)
+    if run.gravity is None:
+        return float(run.dt_max or run.t_end)
+    run.lmp.command("run 0 post no")  # forces at the start
+    return gravity_time_step(cur, _accelerations(run.lmp), run.dt_factor, run.dt_max)
+
+
+def _chunk_size(run: _Run, loop: _Loop, cur: Spheres) -> tuple[float, int]:
+    """(time step [s], steps) of the next chunk, which ends at t_end at the latest."""
+    step = _first_step(run, loop, cur)
+    left = run.t_end - loop.t
+    # short chunks while unbound spheres are about (escapers are removed between chunks): the
+    # fastest of them moves at most r90 per chunk
+    unb = find_escapers(cur, 0.0, run.G, "inside") if len(cur) > 1 else np.zeros(len(cur), bool)
+    v_unb = float(np.max(np.linalg.norm(cur.v[unb] - cur.momentum / cur.mass, axis=1))) if unb.any() else 0.0
+    n_cap = int(min(int(run.chunk), max(10, math.ceil(run.r90 / max(v_unb * step, 1e-300)))))
+    n = int(min(n_cap, math.ceil(left / step - 1e-9)))
+    n = max(n, 1)
+    if n * step > left:
+        step = left / n
+    return step, n
+
+
+def _set_neighbours(run: _Run, cur: Spheres, step: float):
+    """Neighbour settings of the chunk: search list, a reach of 2 growth r_max + skin; swept, ghosts only."""
+    from ..engine import commands as C
+
+    skin = run.skin
+    if run.search == "list":
+        vmax = float(np.max(np.linalg.norm(cur.v, axis=1)))
+        sk = float(skin) if skin is not None else max(16.0 * vmax * step, 0.05 * float(np.median(cur.r)))
+        reach = 2.0 * float(run.growth) * float(cur.r.max()) + sk
+        ext = np.ptp(cur.x, axis=0)
+        nsq = len(cur) <= 256 or float(ext.min()) < reach / 50.0
+        ncmd = C.nbody_neighbors(sk, nsq=nsq, binsize=max(reach, float(ext.max()) / 200.0),
+                                 one=max(2000, len(cur) + 16))
+    else:
+        # no neighbour lists: the skin only sets the ghost shell (unused by our fixes)
+        ncmd = C.nbody_neighbors(float(skin) if skin is not None else float(np.median(cur.r)), nsq=True)
+    for c in ncmd:
+        run.lmp.command(c)
+
+
+def _run_steps(run: _Run, loop: _Loop, step: float, n: int, bar) -> tuple[int, float]:
+    """Run n steps of ``step`` [s]; returns (steps done, wall seconds)."""
+    from ..engine import commands as C
+
+    lmp = run.lmp
+    s_before = int(lmp.get_thermo("step"))
+    t0 = _time.perf_counter()
+    for c in C.nbody_chunk(step, n, balance=run.balance):
+        lmp.command(c)
+    w_run = _time.perf_counter() - t0
+    loop.wall += w_run
+    done = int(lmp.get_thermo("step")) - s_before
+    loop.t += done * step
+    loop.steps += done
+    loop.chunks += 1
+    bar.update(done * step)
+    return done, w_run
+
+
+def _remove_escapers(run: _Run, loop: _Loop, cur: Spheres, *, early: bool) -> Spheres:
+    """Record and delete the escaping spheres of ``cur`` (early: also the receding ones beyond
+    r_early); returns the spheres left."""
+    out = find_escapers(cur, run.r_esc, run.G, run.escape_energy)
+    if early and len(cur) > 1:
+        out |= _receding_escapers(cur, run.r_early, run.G)
+    if out.any():
+        loop.escaped.add(cur.take(out), loop.t)
+        _flag_and_delete(run.lmp, set(cur.id[out].tolist()))
+        cur = cur.take(~out)
+    return cur
+
+
+def _maybe_checkpoint(run: _Run, loop: _Loop, cur: Spheres, cnt: dict):
+    """Rank 0 writes a checkpoint when checkpoint_every wall seconds have passed since the last."""
+    if run.checkpoint and run.comm.rank == 0 and _time.perf_counter() - loop.t_ck >= float(run.checkpoint_every):
+        meta = dict(kind="pyrotsph nbody checkpoint", version=CHECKPOINT_VERSION, fingerprint=run.fp, t=loop.t,
+                    steps=loop.steps, chunks=loop.chunks, wall=loop.wall, mass_initial=loop.mass_initial,
+                    counters=cnt, history=loop.history, next_dt=loop.next_dt, t_change=loop.t_change,
+                    lammps_step=int(run.lmp.get_thermo("step")), t_end=run.t_end)
+        _write_npz(run.checkpoint, meta, _arrays(cur, loop.escaped))
+        loop.t_ck = _time.perf_counter()
+
+
+def _remove_workdir(comm, tmpdir, datafile):
+    """Rank 0 removes the data file and the temporary folder made by :func:`lammps_and_workdir` (if any)."""
     if tmpdir is not None and comm.rank == 0:
         try:
             os.remove(datafile)
             os.rmdir(tmpdir)
         except OSError:
             pass
-    res = ReaccumulationResult(spheres=final, escaped=escaped, counters=counters, t=t, steps=steps, chunks=chunks,
-                               wall=wall, mass_initial=mass_initial, history=history, end_reason=end_reason)
-    _log(f"N-body phase ended: {end_reason}; t = {t:.6g} s, {steps} steps, {len(final)} spheres left, "
+
+
+def _finish(run: _Run, loop: _Loop, final: Spheres, *, own, tmpdir, datafile, result) -> ReaccumulationResult:
+    """Close LAMMPS (if ours), tidy up, log the end, write ``result`` (rank 0) and return the result."""
+    from ..engine.sph_run import _log
+
+    counters = _counters_now(run, loop)
+    if own:
+        run.lmp.close()
+    _remove_workdir(run.comm, tmpdir, datafile)
+    escaped = loop.escaped
+    res = ReaccumulationResult(spheres=final, escaped=escaped, counters=counters, t=loop.t, steps=loop.steps,
+                               chunks=loop.chunks, wall=loop.wall, mass_initial=loop.mass_initial,
+                               history=loop.history, end_reason=loop.end_reason)
+    _log(f"N-body phase ended: {loop.end_reason}; t = {loop.t:.6g} s, {loop.steps} steps, {len(final)} spheres left, "
          f"{len(escaped)} escaped, {int(counters['merges'])} merges, {int(counters['bounces'])} bounces, "
          f"mass budget {res.mass_budget_error:.1e}")
-    if result and comm.rank == 0:
+    if result and run.comm.rank == 0:
         save_result(result, res)
-    comm.Barrier()
+    run.comm.Barrier()
     return res
 
 
