@@ -30,6 +30,7 @@ Runs SPMD under MPI: every rank calls it with the same arguments and gets the sa
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time as _time
@@ -39,7 +40,8 @@ import numpy as np
 from ..engine import commands
 from .handoff import Spheres, write_nbody_data
 from ..engine.lmp import integer, num
-from .nbody import (G_SI, Escaped, ReaccumulationResult, _gather_spheres, find_escapers, lammps_and_workdir, time_step)
+from .nbody import (G_SI, Escaped, ReaccumulationResult, _gather_spheres, _mass_radius_90, _remove_workdir,
+                    find_escapers, lammps_and_workdir, time_step)
 from ..scene import Granular, Reaccumulation
 
 #: Hertz: the contact time of a head-on collision is 2.94 delta_max / v (Johnson 1985, Sect. 11.4)
@@ -192,6 +194,31 @@ def design(s: Spheres, g: Granular, G: float = G_SI) -> dict:
                 dt=t_c / float(g.steps_per_contact), overlap_design=d_med / r_med, viscoelastic=eta)
 
 
+@dataclasses.dataclass
+class _GranularRun:
+    """One granular run: what the chunk loop reads (SI units, times in s) and what it changes."""
+
+    lmp: object
+    G: float
+    gravity: str | None
+    dt: float | None
+    chunk: int
+    skin: float | None
+    escape_energy: str
+    r_esc: float
+    des: dict  # design(): E, time step, ...
+    merging: bool  # fix rotsph/merge is on
+    callback: object
+    mass_initial: float
+    escaped: Escaped = dataclasses.field(default_factory=Escaped)
+    history: list = dataclasses.field(default_factory=list)
+    t: float = 0.0
+    steps: int = 0
+    chunks: int = 0
+    wall: float = 0.0
+    e_initial: float | None = None  # energy before the first chunk [J]
+
+
 def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = None, G: float = G_SI,
                  gravity: str | None = "tree", theta: float = 0.5, order: int = 2, separate_overlaps: bool = True,
                  dt: float | None = None, chunk: int = 2000, escape_radius: float | None = None,
@@ -215,6 +242,43 @@ def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = 
     those of :class:`pyrotsph.scene.Reaccumulation` (4, 1, pass). Absorbed spheres are deleted
     between chunks; ``counters["merges"]`` counts the mergers.
     """
+    g = _check(spheres, t_end, granular, gravity, dt, chunk)
+    mk = _merge_settings(merge) if g.merge else None
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    s0 = separate(spheres) if separate_overlaps else spheres
+    des = design(s0, g, G)
+    lmp, own, workdir, tmpdir = lammps_and_workdir(lmp, workdir, "pyrotsph_gr_", screen=screen, log=log)
+    datafile = os.path.join(workdir, "granular_start.data")
+    if comm.rank == 0:
+        os.makedirs(workdir, exist_ok=True)
+        write_nbody_data(datafile, s0)
+    comm.Barrier()
+    r90 = _mass_radius_90(s0)
+    _set_up(lmp, datafile, g, des, mk, G=G, gravity=gravity, theta=theta, order=order)
+    run = _GranularRun(lmp=lmp, G=G, gravity=gravity, dt=dt, chunk=chunk, skin=skin, escape_energy=escape_energy,
+                       r_esc=float(escape_radius) if escape_radius is not None else 5.0 * r90, des=des,
+                       merging=mk is not None, callback=callback, mass_initial=float(_gather_spheres(lmp).m.sum()))
+    _remove_escapers(run, _gather_spheres(lmp))
+    tol = 1e-12 * float(t_end)
+    while run.t < float(t_end) - tol:
+        cur = _gather_spheres(lmp)
+        if len(cur) < 1:
+            break
+        _chunk(run, cur, float(t_end))
+    final = _gather_spheres(lmp)
+    merges = float(lmp.extract_fix("gr_merge", 0, 1, 0)) if mk is not None else 0.0
+    if own:
+        lmp.close()
+    _remove_workdir(comm, tmpdir, datafile)
+    return ReaccumulationResult(spheres=final, escaped=run.escaped, counters=_result_counters(run, final, merges),
+                                t=run.t, steps=run.steps, chunks=run.chunks, wall=run.wall,
+                                mass_initial=run.mass_initial, history=run.history)
+
+
+def _check(spheres, t_end, granular, gravity, dt, chunk) -> Granular:
+    """The validated contact settings; ValueError for a bad argument."""
     g = Granular() if granular is None else granular
     if isinstance(g, dict):
         g = Granular(**g)
@@ -229,34 +293,23 @@ def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = 
         raise ValueError(f"dt: must be > 0 s, got {dt!r}")
     if int(chunk) < 1:
         raise ValueError(f"chunk: must be >= 1 step, got {chunk!r}")
-    mk = None
-    if g.merge:
-        re = Reaccumulation()
-        mk = {"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap}
-        for k, v in (merge or {}).items():
-            if k not in mk:
-                raise ValueError(f"merge.{k}: unknown (known: f_v, f_w, overlap)")
-            mk[k] = v
-        Reaccumulation(merge_speed_factor=mk["f_v"], merge_spin_factor=mk["f_w"], overlap=mk["overlap"]).validate("merge")
-    from mpi4py import MPI
+    return g
 
-    comm = MPI.COMM_WORLD
-    s0 = separate(spheres) if separate_overlaps else spheres
-    des = design(s0, g, G)
-    lmp, own, workdir, tmpdir = lammps_and_workdir(lmp, workdir, "pyrotsph_gr_", screen=screen, log=log)
-    datafile = os.path.join(workdir, "granular_start.data")
-    if comm.rank == 0:
-        os.makedirs(workdir, exist_ok=True)
-        write_nbody_data(datafile, s0)
-    comm.Barrier()
 
-    M0 = s0.mass
-    xc0 = (s0.m[:, None] * s0.x).sum(0) / M0
-    d0 = np.linalg.norm(s0.x - xc0, axis=1) + s0.r
-    by_d = np.argsort(d0, kind="stable")
-    r90 = float(d0[by_d][min(np.searchsorted(np.cumsum(s0.m[by_d]), 0.9 * M0), len(s0) - 1)])
-    r_esc = float(escape_radius) if escape_radius is not None else 5.0 * r90
+def _merge_settings(merge: dict | None) -> dict:
+    """f_v, f_w and overlap of fix rotsph/merge: those of ``merge`` over Reaccumulation's defaults."""
+    re = Reaccumulation()
+    mk = {"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap}
+    for k, v in (merge or {}).items():
+        if k not in mk:
+            raise ValueError(f"merge.{k}: unknown (known: f_v, f_w, overlap)")
+        mk[k] = v
+    Reaccumulation(merge_speed_factor=mk["f_v"], merge_spin_factor=mk["f_w"], overlap=mk["overlap"]).validate("merge")
+    return mk
 
+
+def _set_up(lmp, datafile: str, g: Granular, des: dict, mk: dict | None, *, G, gravity, theta, order):
+    """Read the spheres and set up contacts, gravity, integration and (mk) merging."""
     # brick decomposition, not balanced: with newton on (commands.granular_setup) comm_style tiled
     # cannot reverse-communicate the contact history, and shifting the brick cuts between chunks
     # (balance shift) moved 2-rank runs away from 1 rank by 3e-5 in velocity (4e-12 without)
@@ -271,76 +324,76 @@ def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = 
     cmds += ["thermo_style custom step atoms", "thermo 0"]
     for c in cmds:
         lmp.command(c)
-    mass_initial = float(_gather_spheres(lmp).m.sum())
 
-    def energy(cur):
-        u = float(lmp.extract_fix("gr_grav", 0, 0)) if gravity is not None else 0.0
-        return kinetic_energy(cur) + u
 
-    escaped = Escaped()
-    history = []
-    t, steps, chunks, wall = 0.0, 0, 0, 0.0
-    cur = _gather_spheres(lmp)
-    out = find_escapers(cur, r_esc, G, escape_energy)
+def _energy(run: _GranularRun, cur: Spheres) -> float:
+    """Kinetic plus gravitational energy [J] (the gravity fix's energy of the last force evaluation)."""
+    u = float(run.lmp.extract_fix("gr_grav", 0, 0)) if run.gravity is not None else 0.0
+    return kinetic_energy(cur) + u
+
+
+def _remove_escapers(run: _GranularRun, cur: Spheres) -> Spheres:
+    """Record and delete the escaping spheres of ``cur``; returns the spheres left."""
+    out = find_escapers(cur, run.r_esc, run.G, run.escape_energy)
     if out.any():
-        escaped.add(cur.take(out), t)
-        _delete(lmp, set(cur.id[out].tolist()))
-    tol = 1e-12 * float(t_end)
-    e_initial = None
-    while t < float(t_end) - tol:
-        cur = _gather_spheres(lmp)
-        if len(cur) < 1:
-            break
-        step = float(dt) if dt is not None else min(des["dt"], time_step(cur, G, 0.05) if len(cur) > 1 else des["dt"])
-        left = float(t_end) - t
-        n = max(int(min(int(chunk), math.ceil(left / step - 1e-9))), 1)
-        if n * step > left:
-            step = left / n
-        _neighbours(lmp, cur, step, skin)
-        if e_initial is None:  # the energy at the start (run 0 evaluates the gravity)
-            lmp.command("run 0 post no")
-            e_initial = energy(cur)
-        s_before = int(lmp.get_thermo("step"))
-        n_start = len(cur)
-        t0 = _time.perf_counter()
-        lmp.command(f"run {integer(n, 'steps')}")
-        w_run = _time.perf_counter() - t0
-        wall += w_run
-        done = int(lmp.get_thermo("step")) - s_before
-        t += done * step
-        steps += done
-        chunks += 1
-        if mk is not None:  # absorbed spheres (group gr_dead) leave between runs
-            lmp.command("delete_atoms group gr_dead compress no")
-        cur = _gather_spheres(lmp)
-        en = energy(cur)
-        out = find_escapers(cur, r_esc, G, escape_energy)
-        if out.any():
-            escaped.add(cur.take(out), t)
-            _delete(lmp, set(cur.id[out].tolist()))
-            cur = cur.take(~out)
-        ov = overlaps(cur)
-        history.append(dict(t=t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run, energy=en,
-                            max_overlap=float(ov.max()) if len(ov) else 0.0, contacts=int(len(ov)),
-                            largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(escaped)))
-        if callback is not None:
-            callback(history[-1], lmp)
+        run.escaped.add(cur.take(out), run.t)
+        _delete(run.lmp, set(cur.id[out].tolist()))
+        cur = cur.take(~out)
+    return cur
 
-    final = _gather_spheres(lmp)
-    merges = float(lmp.extract_fix("gr_merge", 0, 1, 0)) if mk is not None else 0.0
-    if own:
-        lmp.close()
-    if tmpdir is not None and comm.rank == 0:
-        try:
-            os.remove(datafile)
-            os.rmdir(tmpdir)
-        except OSError:
-            pass
-    counters = dict(contacts=float(len(overlaps(final))), youngs_modulus=des["youngs_modulus"],
-                    design_speed=des["speed"], contact_time=des["contact_time"], dt_contact=des["dt"],
-                    overlap_design=des["overlap_design"], rolling_stiffness=des["rolling_stiffness"],
-                    max_overlap=max((h["max_overlap"] for h in history), default=0.0),
-                    energy_initial=e_initial if e_initial is not None else float('nan'), merges=merges,
-                    viscoelastic=des["viscoelastic"] if des["viscoelastic"] is not None else 0.0)
-    return ReaccumulationResult(spheres=final, escaped=escaped, counters=counters, t=t, steps=steps, chunks=chunks,
-                                wall=wall, mass_initial=mass_initial, history=history)
+
+def _chunk_size(run: _GranularRun, cur: Spheres, t_end: float) -> tuple[float, int]:
+    """(time step [s], steps) of the next chunk, which ends at t_end at the latest."""
+    des = run.des
+    if run.dt is not None:
+        step = float(run.dt)
+    else:  # never longer than the hard-sphere step
+        step = min(des["dt"], time_step(cur, run.G, 0.05) if len(cur) > 1 else des["dt"])
+    left = t_end - run.t
+    n = max(int(min(int(run.chunk), math.ceil(left / step - 1e-9))), 1)
+    if n * step > left:
+        step = left / n
+    return step, n
+
+
+def _chunk(run: _GranularRun, cur: Spheres, t_end: float):
+    """One chunk: step and length, neighbours, the run; then the absorbed and escaping spheres
+    leave and the chunk is recorded."""
+    lmp = run.lmp
+    step, n = _chunk_size(run, cur, t_end)
+    _neighbours(lmp, cur, step, run.skin)
+    if run.e_initial is None:  # the energy at the start (run 0 evaluates the gravity)
+        lmp.command("run 0 post no")
+        run.e_initial = _energy(run, cur)
+    s_before = int(lmp.get_thermo("step"))
+    n_start = len(cur)
+    t0 = _time.perf_counter()
+    lmp.command(f"run {integer(n, 'steps')}")
+    w_run = _time.perf_counter() - t0
+    run.wall += w_run
+    done = int(lmp.get_thermo("step")) - s_before
+    run.t += done * step
+    run.steps += done
+    run.chunks += 1
+    if run.merging:  # absorbed spheres (group gr_dead) leave between runs
+        lmp.command("delete_atoms group gr_dead compress no")
+    cur = _gather_spheres(lmp)
+    en = _energy(run, cur)
+    cur = _remove_escapers(run, cur)
+    ov = overlaps(cur)
+    run.history.append(dict(t=run.t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run, energy=en,
+                            max_overlap=float(ov.max()) if len(ov) else 0.0, contacts=int(len(ov)),
+                            largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(run.escaped)))
+    if run.callback is not None:
+        run.callback(run.history[-1], lmp)
+
+
+def _result_counters(run: _GranularRun, final: Spheres, merges: float) -> dict:
+    """The result's counters: the design, contacts and the largest overlap, energy, mergers."""
+    des, e_initial = run.des, run.e_initial
+    return dict(contacts=float(len(overlaps(final))), youngs_modulus=des["youngs_modulus"],
+                design_speed=des["speed"], contact_time=des["contact_time"], dt_contact=des["dt"],
+                overlap_design=des["overlap_design"], rolling_stiffness=des["rolling_stiffness"],
+                max_overlap=max((h["max_overlap"] for h in run.history), default=0.0),
+                energy_initial=e_initial if e_initial is not None else float('nan'), merges=merges,
+                viscoelastic=des["viscoelastic"] if des["viscoelastic"] is not None else 0.0)
