@@ -125,6 +125,34 @@ def _results_readable(path) -> str:
         return f"{type(e).__name__}: {e}"
 
 
+@dataclasses.dataclass
+class _Phase:
+    """One fragmentation run between chunks: the SPH run, its outputs and what the loop changes."""
+
+    scene: Scene
+    comm: object
+    run: SPHRun
+    res: object  # the ResultsFile (rank 0 only: HDF5 locks it), else None
+    out: str
+    ckpt: str
+    key: str
+    stab_info: dict
+    fresh: bool  # no checkpoint: the state at t0 is recorded too
+    t0: float  # simulated time at the start [s]
+    far: float  # particles farther than this from the centre are taken out [m]
+    snap_times: np.ndarray
+    snap_next: int
+    bar: object
+    t_wall0: float
+    rows: list = dataclasses.field(default_factory=list)  # diagnostics not yet in the results file
+    t_prev: float = 0.0
+    t_ckpt: float = 0.0  # wall clock of the last checkpoint
+
+    @property
+    def T(self) -> float:
+        return self.scene.numerics.end_time
+
+
 def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> FragmentationResult:
     """Stabilise (or load) the target, place the impactor and run the fragmentation phase to
     scene.numerics.end_time. Writes <output.dir>/fragmentation.h5, dumps and a checkpoint.
@@ -132,8 +160,6 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     resume: continue from <output.dir>/checkpoint.h5 if it belongs to this scene; a finished
     phase is not run again (its results are returned, already_done=True). resume=False starts
     over (the stabilisation cache is still used)."""
-    from .. import __version__
-
     comm = _comm()
     out = os.path.expanduser(scene.output.dir)
     if comm.rank == 0:
@@ -143,34 +169,77 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     ckpt = os.path.join(out, "checkpoint.h5")
     results = os.path.join(out, "fragmentation.h5")
     key = scene.key("material", "target", "impactor", "stabilization", "numerics")
+    start = _usable_checkpoint(ckpt, key, results, resume, comm)
+    if start is not None and start.finished:
+        return _already_done(scene, start, results, t_wall0)
+    tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
+    p, t0, step0, snap_next, escaped = _initial_state(scene, tgt, start)
+    _log(physics_summary(scene, "fragmentation"))
+    R = 0.5 * scene.target.diameter
+    run = _sph_run(scene, p, out, R, t0, step0, start, escaped)
+    res = _open_results(scene, results, start, t0, comm)
+    T = scene.numerics.end_time
+    ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
+                fresh=start is None, t0=t0, far=6.0 * R, snap_times=np.linspace(0.0, T, scene.output.snapshots + 1),
+                snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
+    ph.bar.update(min(t0, T))
+    ph.t_ckpt = time.perf_counter()
+    run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
+    st = run.state()
+    while True:
+        st, done = _chunk(ph, st)
+        if done:
+            break
+        _maybe_checkpoint(ph, st)
+    return _finish(ph, st, results)
+
+
+def _usable_checkpoint(ckpt, key, results, resume, comm):
+    """The checkpoint to continue from (None: start over)."""
     start = load_checkpoint(ckpt, key) if resume else None
     if start is not None:
         why = comm.bcast(_results_readable(results) if comm.rank == 0 else None, root=0)
         if why:  # the checkpoint is useless without the results written before it
             quarantine(results, why)
             start = None
-    corot = scene.target.frame == "corotating"
-    if start is not None and start.finished:
-        _log(f"the fragmentation phase of this scene is finished: {results} (use --fresh to redo it)")
-        st = dict(start.state)
-        if corot:
-            st["x"], st["v"] = to_inertial(st["x"], st["v"], scene.omega, start.time)
-        return FragmentationResult(results_file=results, final_state=st, escaped=start.escaped,
-                                   stabilization=start.info.get("stabilization", {}), scene=scene,
-                                   wall_time=time.perf_counter() - t_wall0, already_done=True)
-    tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
+    return start
+
+
+def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
+    """The result of a finished phase, from its checkpoint (in the inertial frame)."""
+    _log(f"the fragmentation phase of this scene is finished: {results} (use --fresh to redo it)")
+    st = dict(start.state)
+    if scene.target.frame == "corotating":
+        st["x"], st["v"] = to_inertial(st["x"], st["v"], scene.omega, start.time)
+    return FragmentationResult(results_file=results, final_state=st, escaped=start.escaped,
+                               stabilization=start.info.get("stabilization", {}), scene=scene,
+                               wall_time=time.perf_counter() - t_wall0, already_done=True)
+
+
+def _initial_state(scene: Scene, tgt: Particles, start):
+    """(particles, time [s], step, next snapshot, escaped) to start from: the checkpoint's, or
+    the target and the impactor at t = 0."""
     if start is not None:
         p, t0, step0, snap_next, escaped = start.particles(), start.time, start.step, start.snap_next, start.escaped
         _log(f"resuming from the checkpoint at t = {t0:.4g} s (step {step0})")
-    else:
-        parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
-        p, t0, step0, snap_next, escaped = Particles.concat(parts), 0.0, 0, 0, []
-    _log(physics_summary(scene, "fragmentation"))
-    R = 0.5 * scene.target.diameter
+        return p, t0, step0, snap_next, escaped
+    parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
+    return Particles.concat(parts), 0.0, 0, 0, []
+
+
+def _sph_run(scene: Scene, p: Particles, out, R, t0, step0, start, escaped) -> SPHRun:
+    """The SPH run of the phase (box of 3 target radii; the checkpoint's exact damage restored)."""
     restore = {"d_D13": start.state["D13"]} if start is not None and "D13" in start.state else None
     run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=3.0 * R, time=t0, step=step0,
                  restore=restore)
     run.escaped = escaped
+    return run
+
+
+def _open_results(scene: Scene, results, start, t0, comm):
+    """The results file on rank 0 (None elsewhere), cut back to the checkpoint's time on a resume."""
+    from .. import __version__
+
     res = None  # only rank 0 touches the HDF5 file (HDF5 locks it)
     if comm.rank == 0:
         res = ResultsFile(results, scene_json=json.dumps(scene.to_dict(), default=str),
@@ -178,78 +247,86 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
                           resume=start is not None)
     if comm.rank == 0 and start is not None:
         res.truncate_diagnostics(t0)
-    T = scene.numerics.end_time
-    snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
-    far = 6.0 * R
-    bar = _progress(T, "fragmentation", progress)
-    bar.update(min(t0, T))
-    rows, t_ckpt = [], time.perf_counter()
-    run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
+    return res
+
+
+def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
+    """One chunk up to the next snapshot time (or the end): far particles out, diagnostics,
+    snapshots; returns (state, whether the phase is done)."""
+    run, T = ph.run, ph.T
+    if ph.t_prev == ph.t0 and ph.fresh:
+        ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
+        _snapshot(ph, st)
+    # stop chunks at the next snapshot time and at the end (within one step)
+    t_next = min(T, ph.snap_times[ph.snap_next]) if ph.snap_next < len(ph.snap_times) else T
+    run.advance(CHUNK_STEPS, until=t_next)
+    t = run.time
     st = run.state()
-
-    def snapshot(st):
-        nonlocal snap_next
-        while snap_next < len(snap_times) and run.time >= snap_times[snap_next] - 1e-12 * T:
-            if comm.rank == 0:
-                res.add_snapshot(snap_next, st, run.time, run.step)
-            if scene.output.dump:
-                run.lmp.command(f"write_dump all custom {path_arg(os.path.join(out, f'fragment_{snap_next:04d}.dump'))} "
-                                "id type mass radius x y z vx vy vz d_rho d_e d_D d_p "
-                                "modify sort id")
-            snap_next += 1
-
-    def checkpoint(st, finished=False):
-        nonlocal rows
-        if comm.rank == 0:  # every row up to the checkpoint is on disk before it
-            res.add_diagnostics(rows)
-        rows = []
-        raw = dict(run.state(inertial=False) if corot else st)  # the run's own frame, as it restarts
-        if run.lmp.numpy.extract_atom("d_D13") is not None:  # exact damage (D = D13^3 is not invertible)
-            raw["D13"] = gather(run.lmp, "d_D13")
-        save_checkpoint(ckpt, key, raw, time=run.time, step=run.step, snap_next=snap_next,
-                        escaped=run.escaped, finished=finished, info={"stabilization": stab_info})
-
-    t_prev = t0
-    while True:
-        if t_prev == t0 and start is None:
-            rows.append(run.diagnostics(st, time.perf_counter() - t_wall0))
-            snapshot(st)
-        # stop chunks at the next snapshot time and at the end (within one step)
-        t_next = min(T, snap_times[snap_next]) if snap_next < len(snap_times) else T
-        run.advance(CHUNK_STEPS, until=t_next)
-        t = run.time
+    nrem = run.remove_far(st, ph.far)
+    if nrem:
         st = run.state()
-        nrem = run.remove_far(st, far)
-        if nrem:
-            st = run.state()
-        rows.append(run.diagnostics(st, time.perf_counter() - t_wall0))
-        snapshot(st)
-        if float(np.max(st["h"])) > 1.8 * run.h_setup:  # let the pair style widen its reach
-            run.need_setup, run.h_setup = True, float(np.max(st["h"]))
-        bar.update(min(t, T) - min(t_prev, T))
-        bar.set_postfix(step=run.step, dt=f"{rows[-1]['dt']:.2e}")
-        t_prev = t
-        done = t >= T * (1 - 1e-12)
-        if comm.rank == 0 and (done or len(rows) >= 50):
-            res.add_diagnostics(rows)
-            rows = []
-        if done:
-            break
-        # rank 0's clock decides for all: the checkpoint gathers (a collective), and the ranks'
-        # clocks differ, so a per-rank decision deadlocks 2-rank runs with short intervals
-        if comm.bcast(time.perf_counter() - t_ckpt > scene.output.checkpoint_every, root=0):
-            checkpoint(st)
-            t_ckpt = time.perf_counter()
-    bar.close()
+    ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
+    _snapshot(ph, st)
+    if float(np.max(st["h"])) > 1.8 * run.h_setup:  # let the pair style widen its reach
+        run.need_setup, run.h_setup = True, float(np.max(st["h"]))
+    ph.bar.update(min(t, T) - min(ph.t_prev, T))
+    ph.bar.set_postfix(step=run.step, dt=f"{ph.rows[-1]['dt']:.2e}")
+    ph.t_prev = t
+    done = t >= T * (1 - 1e-12)
+    if ph.comm.rank == 0 and (done or len(ph.rows) >= 50):
+        ph.res.add_diagnostics(ph.rows)
+        ph.rows = []
+    return st, done
+
+
+def _snapshot(ph: _Phase, st: dict):
+    """The snapshots (and dumps) whose times the run has reached."""
+    run, T = ph.run, ph.T
+    while ph.snap_next < len(ph.snap_times) and run.time >= ph.snap_times[ph.snap_next] - 1e-12 * T:
+        if ph.comm.rank == 0:
+            ph.res.add_snapshot(ph.snap_next, st, run.time, run.step)
+        if ph.scene.output.dump:
+            dump = path_arg(os.path.join(ph.out, f'fragment_{ph.snap_next:04d}.dump'))
+            run.lmp.command(f"write_dump all custom {dump} "
+                            "id type mass radius x y z vx vy vz d_rho d_e d_D d_p "
+                            "modify sort id")
+        ph.snap_next += 1
+
+
+def _maybe_checkpoint(ph: _Phase, st: dict):
+    # rank 0's clock decides for all: the checkpoint gathers (a collective), and the ranks'
+    # clocks differ, so a per-rank decision deadlocks 2-rank runs with short intervals
+    if ph.comm.bcast(time.perf_counter() - ph.t_ckpt > ph.scene.output.checkpoint_every, root=0):
+        _checkpoint(ph, st)
+        ph.t_ckpt = time.perf_counter()
+
+
+def _checkpoint(ph: _Phase, st: dict, finished=False):
+    """Write the diagnostics so far, then the checkpoint (in the run's own frame, as it restarts)."""
+    run = ph.run
+    if ph.comm.rank == 0:  # every row up to the checkpoint is on disk before it
+        ph.res.add_diagnostics(ph.rows)
+    ph.rows = []
+    raw = dict(run.state(inertial=False) if ph.scene.target.frame == "corotating" else st)
+    if run.lmp.numpy.extract_atom("d_D13") is not None:  # exact damage (D = D13^3 is not invertible)
+        raw["D13"] = gather(run.lmp, "d_D13")
+    save_checkpoint(ph.ckpt, ph.key, raw, time=run.time, step=run.step, snap_next=ph.snap_next,
+                    escaped=run.escaped, finished=finished, info={"stabilization": ph.stab_info})
+
+
+def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
+    """The last diagnostics, the escaped particles and the finished checkpoint; close the run."""
+    run, comm = ph.run, ph.comm
+    ph.bar.close()
     if comm.rank == 0:
-        res.add_diagnostics(rows)
+        ph.res.add_diagnostics(ph.rows)
         if run.escaped:
             esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0]}
-            res.add_snapshot(0, esc, run.time, run.step, where="escaped")
-    checkpoint(st, finished=True)
+            ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
+    _checkpoint(ph, st, finished=True)
     escaped_list = run.escaped
     run.close()
     comm.Barrier()  # rank 0 has finished writing
     return FragmentationResult(results_file=results, final_state=st,
-                               escaped=escaped_list, stabilization=stab_info, scene=scene,
-                               wall_time=time.perf_counter() - t_wall0)
+                               escaped=escaped_list, stabilization=ph.stab_info, scene=ph.scene,
+                               wall_time=time.perf_counter() - ph.t_wall0)
