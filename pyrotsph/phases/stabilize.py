@@ -70,8 +70,6 @@ def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True)
     every output.checkpoint_every wall seconds) continues from it unless resume is False.
 
     Returns the particles (in the scene's frame) and info {cached, path, time, measure}."""
-    import h5py
-
     comm = _comm()
     path = _cache_path(scene)
     cached = read_collectively(path, _read_cache) if scene.stabilization.cache else None
@@ -86,11 +84,7 @@ def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True)
     key = os.path.basename(path)  # the cache key: every input of the stabilisation
     start = load_checkpoint(ckpt, key) if resume else None
     if start is not None and start.finished:
-        h = start.info["history"]
-        _log(f"stabilised target from {ckpt}")
-        return _from_state(start.state), {"cached": False, "path": None, "time": start.time,
-                                          "measure": h[-1][1] if h else None, "history": h,
-                                          "N": int(len(start.state["mass"]))}
+        return _from_finished_checkpoint(start, ckpt)
     if start is not None:
         p, t0, step0, history = start.particles(), start.time, start.step, [tuple(h) for h in start.info["history"]]
         _log(f"stabilisation: resuming from the checkpoint at t = {t0:.4g} s")
@@ -99,6 +93,33 @@ def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True)
     _log(physics_summary(scene, "stabilization"))
     R = 0.5 * scene.target.diameter
     run = SPHRun(scene, p, phase="stabilization", workdir=workdir, box_half=2.0 * R, time=t0, step=step0)
+    t, measure = _damp(scene, run, t0, history, ckpt, key, progress)
+    st = run.state(inertial=False)
+    run.close()
+    st["D"][:] = 0.0
+    info = {"cached": False, "path": path if scene.stabilization.cache else None, "time": t,
+            "measure": measure, "history": history, "N": int(len(st["mass"]))}
+    _log(f"stabilised for {t:.4g} s: rms |v - v_rot| / v_ref = {measure:.3g}")
+    _keep(scene, path, ckpt, key, st, info)
+    comm.Barrier()
+    return _from_state(st), info
+
+
+def _from_finished_checkpoint(start, ckpt) -> tuple[Particles, dict]:
+    """The target of a finished stabilisation without a cache (its checkpoint stands in for it)."""
+    h = start.info["history"]
+    _log(f"stabilised target from {ckpt}")
+    return _from_state(start.state), {"cached": False, "path": None, "time": start.time,
+                                      "measure": h[-1][1] if h else None, "history": h,
+                                      "N": int(len(start.state["mass"]))}
+
+
+def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> tuple[float, float]:
+    """Chunks until stabilization.time, or from half of it on until the rms deviation from the
+    rigid rotation / v_ref is below the tolerance; appends (t, measure) to ``history``, writes
+    checkpoints. Returns (t [s], measure)."""
+    comm = _comm()
+    R = 0.5 * scene.target.diameter
     w = float(np.linalg.norm(scene.omega))
     vref = max(w * R, physics.escape_speed(R, scene.material.rho0))
     T = scene.stabilization.time
@@ -122,26 +143,30 @@ def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True)
                             info={"history": history})
             t_ckpt = time.perf_counter()
     bar.close()
-    st = run.state(inertial=False)
-    run.close()
-    st["D"][:] = 0.0
-    info = {"cached": False, "path": path if scene.stabilization.cache else None, "time": t,
-            "measure": measure, "history": history, "N": int(len(st["mass"]))}
-    _log(f"stabilised for {t:.4g} s: rms |v - v_rot| / v_ref = {measure:.3g}")
-    if scene.stabilization.cache and comm.rank == 0:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        tmp = path + f".tmp{os.getpid()}"
-        with h5py.File(tmp, "w") as f:
-            g = f.create_group("state")
-            for k, v in st.items():
-                g.create_dataset(k, data=v)
-            f.attrs["info"] = json.dumps({k: v for k, v in info.items() if k != "path"})
-            f.attrs["scene"] = json.dumps(scene.to_dict(), default=str)
-            f.attrs["sha256"] = _digest(st, [])
-        os.replace(tmp, path)
+    return t, measure
+
+
+def _keep(scene: Scene, path, ckpt, key, st: dict, info: dict):
+    """The stabilised state into the cache (rank 0) or, without a cache, the finished checkpoint."""
+    if scene.stabilization.cache and _comm().rank == 0:
+        _write_cache(path, st, info, scene)
         if os.path.exists(ckpt):
             os.remove(ckpt)  # superseded by the cache
     elif not scene.stabilization.cache:  # no cache: the finished checkpoint stands in for it
-        save_checkpoint(ckpt, key, st, time=t, step=0, finished=True, info={"history": history})
-    comm.Barrier()
-    return _from_state(st), info
+        save_checkpoint(ckpt, key, st, time=info["time"], step=0, finished=True, info={"history": info["history"]})
+
+
+def _write_cache(path, st: dict, info: dict, scene: Scene):
+    """The stabilised state in the cache file, atomically (rank 0)."""
+    import h5py
+
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + f".tmp{os.getpid()}"
+    with h5py.File(tmp, "w") as f:
+        g = f.create_group("state")
+        for k, v in st.items():
+            g.create_dataset(k, data=v)
+        f.attrs["info"] = json.dumps({k: v for k, v in info.items() if k != "path"})
+        f.attrs["scene"] = json.dumps(scene.to_dict(), default=str)
+        f.attrs["sha256"] = _digest(st, [])
+    os.replace(tmp, path)
