@@ -228,8 +228,30 @@ def analyse_state(scene: Scene, st: end_state.Reaccumulated) -> dict:
 def _analyse(scene, st, out):
     comm = _comm()
     t0 = time.perf_counter()
-    rho0 = scene.material.rho0
-    R_t = 0.5 * scene.target.diameter
+    frags, agg = _bodies(scene, st)
+    d = _family_summary(scene, st, frags)
+    _add_run_records(d, scene, st)
+    d["contacts"] = _contacts(scene, agg)
+    t_an = time.perf_counter() - t0
+    d["wall_time_s"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
+                        "total": st.wall_sph + st.wall_nbody + t_an,
+                        "stabilization_cached": st.stabilization_cached}
+    d["units"].update({"wall_time_s": "s", "handoff.time_s": "s", "handoff.vaporised_removed_mass_kg": "kg",
+                       "reaccumulation.t_end": "s"})
+    for k, why in d["undefined"].items():
+        _log(f"undefined: {k}: {why}")
+    d["conservation"] = st.conservation
+    if getattr(scene, "auto_log", None):
+        d["auto"] = scene.auto_log
+    if comm.rank == 0:
+        _write_outputs(out, frags, d)
+    comm.Barrier()
+    return d
+
+
+def _bodies(scene, st):
+    """(fragments, aggregates or None) of the spheres left and escaped: granular contacts,
+    aggregates of touching spheres (pyrotsph.family.aggregates); hard ones, the spheres."""
     parts = [st.spheres] + ([st.escaped.spheres()] if len(st.escaped) else [])
     parts = [p for p in parts if len(p)]
     x = np.concatenate([p.x for p in parts])
@@ -237,13 +259,18 @@ def _analyse(scene, st, out):
     m = np.concatenate([p.m for p in parts])
     r = np.concatenate([p.r for p in parts])
     w = np.concatenate([p.omega for p in parts])
-    granular = scene.reaccumulation.contacts == "granular"
-    if granular:  # bodies: aggregates of touching spheres (pyrotsph.family.aggregates)
+    if scene.reaccumulation.contacts == "granular":
         from .family.aggregates import aggregates
 
         agg, frags = aggregates(m, x, v, r, w)
-    else:
-        frags = analysis.fragments(m, x, v, radius=r, omega=w)
+        return frags, agg
+    return analysis.fragments(m, x, v, radius=r, omega=w), None
+
+
+def _family_summary(scene, st, frags) -> dict:
+    """The family's summary (mass, spin and momentum transfer against the target and impactor)."""
+    rho0 = scene.material.rho0
+    R_t = 0.5 * scene.target.diameter
     omega_t = float(np.linalg.norm(scene.omega))
     axis = np.asarray(scene.target.spin_axis, float)
     axis = axis / np.linalg.norm(axis)
@@ -262,6 +289,11 @@ def _analyse(scene, st, out):
     d["undefined"]["ejected_mass_ratio"] = (
         "the target does not spin: this run is the stationary reference itself" if omega_t == 0 else
         "no stationary reference run (pyrotsph run --stationary-reference runs one and gives mu_ej)")
+    return d
+
+
+def _add_run_records(d: dict, scene, st):
+    """The scene, its key, the hand-off and the reaccumulation's counters and budgets."""
     d["scene"] = scene.to_dict()
     d["scene_key"] = st.scene_key
     d["handoff"] = {"time_s": st.handoff_time, "spheres": int(st.handoff["spheres"]),
@@ -273,39 +305,34 @@ def _analyse(scene, st, out):
     else:
         d["reaccumulation"] = None
         d["undefined"]["reaccumulation"] = "reaccumulation.enabled = false: the fragments are the hand-off spheres"
+
+
+def _contacts(scene, agg) -> dict:
+    """The contact model of the reaccumulation (granular: with the largest aggregate)."""
+    if scene.reaccumulation.contacts != "granular":
+        return {"model": "hard: fix rotsph/merge (merge or bounce, the method's Appendix A)"}
     gr = scene.reaccumulation.granular
-    d["contacts"] = {"model": "granular: pair_style granular " + (
-                         f"jkr (cohesion {gr.cohesion:g} J/m^2) + damping viscoelastic" if gr.cohesion > 0 else
-                         "hertz/material + damping coeff_restitution") + " + tangential mindlin + rolling sds + "
-                     "twisting marshall" + (" + fix rotsph/merge bounce no (merging)" if gr.merge else " (no merging)"),
-                     "largest_aggregate": agg.body(0)} if granular else {
-        "model": "hard: fix rotsph/merge (merge or bounce, the method's Appendix A)"}
-    t_an = time.perf_counter() - t0
-    d["wall_time_s"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
-                        "total": st.wall_sph + st.wall_nbody + t_an,
-                        "stabilization_cached": st.stabilization_cached}
-    d["units"].update({"wall_time_s": "s", "handoff.time_s": "s", "handoff.vaporised_removed_mass_kg": "kg",
-                       "reaccumulation.t_end": "s"})
-    for k, why in d["undefined"].items():
-        _log(f"undefined: {k}: {why}")
-    d["conservation"] = st.conservation
-    if getattr(scene, "auto_log", None):
-        d["auto"] = scene.auto_log
-    if comm.rank == 0:
-        _write_json(os.path.join(out, "summary.json"), d)
-        _write_family(os.path.join(out, "family.h5"), frags, d)
-        try:
-            write_plots(out, frags, os.path.join(out, "fragmentation.h5"))
-        except Exception as e:  # plots are a convenience: never lose the numbers for them
-            _log(f"plots skipped: {e}")
-        lr = d["largest"]
-        _log(f"largest remnant: M_lr/M_tot = {lr['mass_fraction']:.4f}, D = {lr['diameter']:.4g} m, "
-             f"P = {lr['period'] / 3600 if lr.get('period') else float('inf'):.4g} h; "
-             f"ejected mass (all but the largest remnant) {d['ejected']['ejected_mass']:.4g} kg, "
-             f"unbound {d['bound']['unbound_mass']:.4g} kg; {d['n_fragments']} fragments; "
-             f"summary in {os.path.join(out, 'summary.json')}")
-    comm.Barrier()
-    return d
+    return {"model": "granular: pair_style granular " + (
+                f"jkr (cohesion {gr.cohesion:g} J/m^2) + damping viscoelastic" if gr.cohesion > 0 else
+                "hertz/material + damping coeff_restitution") + " + tangential mindlin + rolling sds + "
+            "twisting marshall" + (" + fix rotsph/merge bounce no (merging)" if gr.merge else " (no merging)"),
+            "largest_aggregate": agg.body(0)}
+
+
+def _write_outputs(out, frags, d):
+    """summary.json, family.h5 and the plots (rank 0), and the largest remnant in the log."""
+    _write_json(os.path.join(out, "summary.json"), d)
+    _write_family(os.path.join(out, "family.h5"), frags, d)
+    try:
+        write_plots(out, frags, os.path.join(out, "fragmentation.h5"))
+    except Exception as e:  # plots are a convenience: never lose the numbers for them
+        _log(f"plots skipped: {e}")
+    lr = d["largest"]
+    _log(f"largest remnant: M_lr/M_tot = {lr['mass_fraction']:.4f}, D = {lr['diameter']:.4g} m, "
+         f"P = {lr['period'] / 3600 if lr.get('period') else float('inf'):.4g} h; "
+         f"ejected mass (all but the largest remnant) {d['ejected']['ejected_mass']:.4g} kg, "
+         f"unbound {d['bound']['unbound_mass']:.4g} kg; {d['n_fragments']} fragments; "
+         f"summary in {os.path.join(out, 'summary.json')}")
 
 
 def _write_json(path, d):
