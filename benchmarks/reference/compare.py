@@ -115,15 +115,26 @@ def osph_keys(sc, n, extra):
     return keys
 
 
+def _run_logged(cmd, log_path, what):
+    """Run cmd with its output in log_path; its wall time [s]; a failure ends the script."""
+    t0 = time.time()
+    with open(log_path, "w") as log:
+        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+    if rc != 0:
+        raise SystemExit(f"compare: {what} failed ({rc}), see {log_path}")
+    return time.time() - t0
+
+
+def _ours_cmd(ranks, *args):
+    """This script's internal subcommand under mpirun (ranks > 1) or in one process."""
+    mpirun = os.path.join(os.path.dirname(PY), "mpirun")
+    return ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), *args]
+
+
 def run_osph(out, keys, threads):
     os.makedirs(out, exist_ok=True)
     args = [OSPH] + [f"{k}={v}" for k, v in {**keys, "output_dir": out, "threads": threads}.items()]
-    t0 = time.time()
-    with open(os.path.join(out, "driver.log"), "w") as log:
-        rc = subprocess.run(args, stdout=log, stderr=subprocess.STDOUT).returncode
-    if rc != 0:
-        raise SystemExit(f"compare: osph_impact failed ({rc}), see {out}/driver.log")
-    return time.time() - t0
+    return _run_logged(args, os.path.join(out, "driver.log"), "osph_impact")
 
 
 # --- pyrotsph -------------------------------------------------------------------------------------
@@ -168,14 +179,7 @@ def run_ours(out, scene_dict, ranks):
     path = os.path.join(out, "scene.json")
     with open(path, "w") as f:
         json.dump(scene_dict, f, indent=1)
-    mpirun = os.path.join(os.path.dirname(PY), "mpirun")
-    cmd = ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), "_ours_sph", path]
-    t0 = time.time()
-    with open(os.path.join(out, "run.log"), "w") as log:
-        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
-    if rc != 0:
-        raise SystemExit(f"compare: pyrotsph failed ({rc}), see {out}/run.log")
-    return time.time() - t0
+    return _run_logged(_ours_cmd(ranks, "_ours_sph", path), os.path.join(out, "run.log"), "pyrotsph")
 
 
 def _ours_sph(path):
@@ -206,12 +210,12 @@ def handoff_npz(scene, spec):
         return npz
     from pyrotsph.phases.handoff import handoff
 
-    import h5py
-
-    with h5py.File(os.path.join(d, "fragmentation.h5"), "r") as f:
-        g = f["snapshots"][sorted(f["snapshots"])[-1]]
-        st = {k: g[k][()] for k in g}
-    ho = handoff(st, sublimation_energy=4.87e8)  # OpenSPH removes u > u_sublimation at its hand-off too
+    # the hand-off as the experiment makes it: the last snapshot plus the particles removed far
+    # away. OpenSPH removes u > u_sublimation at its hand-off; the cells use its rule for both
+    # codes (pyrotsph's default keeps them: reaccumulation.sublimation_energy)
+    st = states.load_state(os.path.join(d, "fragmentation.h5"))
+    ho = handoff(dict(x=st["x"], v=st["v"], m=st["m"], rho=st["rho"], e=st["u"], type=st["body"] + 1),
+                 sublimation_energy=4.87e8)
     s = ho.spheres
     np.savez(npz, x=s.x.astype(np.float32), v=s.v.astype(np.float32), m=s.m.astype(np.float32),
              r=s.r.astype(np.float32), type=s.type.astype(np.int8))
@@ -265,12 +269,10 @@ def cell(scene, sph_spec, nbody_code, days, ranks, threads):
         csv = os.path.join(out, "handoff_in.csv")
         subprocess.run([PY, os.path.join(TOOL, "to_npz.py"), "to-csv", npz, csv], check=True)
         run_osph(out, {"mode": "reaccumulation", "handoff_input": csv, "reac_time": T, "write_ssf": 0}, threads)
+        if json.load(open(os.path.join(out, "run.json"))).get("aborted"):
+            raise SystemExit(f"compare: OpenSPH's N-body run in {out} was stopped before its end: no row")
     else:
-        mpirun = os.path.join(os.path.dirname(PY), "mpirun")
-        cmd = ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), "_ours_nbody", npz, str(T), out]
-        with open(os.path.join(out, "run.log"), "w") as log:
-            if subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode != 0:
-                raise SystemExit(f"compare: pyrotsph N-body failed, see {out}/run.log")
+        _run_logged(_ours_cmd(ranks, "_ours_nbody", npz, str(T), out), os.path.join(out, "run.log"), "pyrotsph N-body")
     wall = time.time() - t0
     summ = os.path.join(out, "summary.json")
     subprocess.run([PY, os.path.join(TOOL, "summarize.py"), os.path.join(out, "nbody_final.csv"), "--json", summ],
@@ -296,11 +298,17 @@ def sph(args):
     if args.code == "opensph":
         keys = osph_keys(sc, n, args.osph)
         keys["reac_time"] = args.reac_time
-        wall = run_osph(out, keys, args.threads)
+        snaps = []
+        wall = 0.0
+        for t in sorted(args.times or []):  # earlier states: the same run, ended at t
+            k2 = dict(keys, frag_time=t)
+            wall += run_osph(f"{out}_t{t:g}", k2, args.threads)
+            snaps.append(dict(states.load_state(os.path.join(f"{out}_t{t:g}", "sph_handoff.csv")), time=t))
+        wall += run_osph(out, keys, args.threads)
         st = states.load_state(os.path.join(out, "sph_handoff.csv"))
         info = json.load(open(os.path.join(out, "run.json")))
         st["time"] = sc["t_sph"]
-        snaps = [st]
+        snaps.append(st)
         settings, version = keys, _osph_version()
         extra = dict(osph_run=info.get("counts"), osph_jobs={k: v for k, v in info.items() if k in ("wall_s",)})
     else:
@@ -403,6 +411,85 @@ def figure(rows, path):
     print(f"figure: {path}")
 
 
+def _row(rows, scene, code, label):
+    for r in reversed(rows):
+        if (r["scene"], r["code"], r["label"]) == (scene, code, label):
+            return r
+    return None
+
+
+def figures(args):
+    """docs/figures/reference_*.png from the rows and the run folders."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_rows("sph.jsonl")
+    os.makedirs(args.out, exist_ok=True)
+    runs = [("opensph", "preset", "OpenSPH preset"), ("pyrotsph", "reference", "pyrotsph reference (cold start)"),
+            ("pyrotsph", "opensph", "pyrotsph preset opensph (warm start)"), ("pyrotsph", "defaults", "pyrotsph defaults")]
+    # 1. cumulative mass against speed at the hand-off, per scene
+    scenes = [s for s in SCENES if any(r["scene"] == s for r in rows)]
+    fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 3.8), squeeze=False)
+    for ax, scn in zip(axes[0], scenes):
+        for code, label, name in runs:
+            r = _row(rows, scn, code, label)
+            if r:
+                ax.loglog(states.CURVE_Q, np.maximum(r["curve"], 1e-5), label=name)
+        ax.axvline(1.0, color="0.6", lw=0.8)
+        ax.set(xlabel="|v - v_cm| / v_esc", ylabel="M(> v) / M", title=scn, ylim=(1e-4, 1.2))
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "reference_speed_cdf.png"), dpi=100)
+    # 2. when the codes part: damage and fast mass against time (2k, still)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for code, label, name, st in [("opensph", "preset_times", "OpenSPH preset", "o-"),
+                                  ("pyrotsph", "reference", "pyrotsph reference", "s-"),
+                                  ("pyrotsph", "opensph", "pyrotsph preset opensph", "^-")]:
+        r = _row(rows, "default2k_still", code, label)
+        if not r:
+            continue
+        t = [o["time"] for o in r["observables"]]
+        for ax, key in zip(axes, ("damaged_fraction", "mass_above_1vesc", "ke_fraction")):
+            ax.plot(t, [o[key] for o in r["observables"]], st, label=name, ms=4)
+    for ax, key in zip(axes, ("fully damaged mass fraction", "M(> v_esc) / M", "KE (cm frame) / E_imp")):
+        ax.set(xlabel="t [s] (contact at ~0.3 s)", ylabel=key)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("default scene, 2000 particles, still target")
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "reference_time.png"), dpi=100)
+    # 3. equatorial slices at the hand-off (10k, still)
+    cases = [("opensph", "preset", "sph_handoff.csv"), ("pyrotsph", "reference", "fragmentation.h5"),
+             ("pyrotsph", "opensph", "fragmentation.h5")]
+    fig, axes = plt.subplots(1, len(cases), figsize=(4.4 * len(cases), 4.2))
+    sc = None
+    for ax, (code, label, f) in zip(axes, cases):
+        p = os.path.join(RUNS, "default10k_still", f"{code}-{label}", f)
+        if os.path.exists(p):
+            st = states.load_state(p)
+            o = states.handoff_observables(st, target_radius=5e3, impact_speed=5e3)
+            sc = states.slice_plot(ax, st, o["v_esc"], 300.0, 8000.0, f"{code} {label}: M(>v_esc) {o['mass_above_1vesc']:.3f}")
+    if sc is not None:
+        fig.colorbar(sc, ax=list(axes), label="|v - v_cm| / v_esc")
+    fig.savefig(os.path.join(args.out, "reference_slices.png"), dpi=90)
+    # 4. the stabilised target: pressure and velocity residual against radius
+    trows = read_rows("target.jsonl")
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for r in trows:
+        pr = r["profiles"]
+        name = f"{r['code']} {r['label']} ({r['scene']})"
+        axes[0].plot(pr["r_mid"], np.array(pr["pressure"]) / 1e6, "o-", label=name, ms=3)
+        axes[1].semilogy(pr["r_mid"], pr["v_residual"], "o-", label=name, ms=3)
+    axes[0].set(xlabel="r / R", ylabel="Tillotson pressure [MPa]")
+    axes[1].set(xlabel="r / R", ylabel="rms |v - omega x r| [m/s]")
+    axes[0].axhline(0.0, color="0.6", lw=0.8)
+    axes[0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(os.path.join(args.out, "reference_target.png"), dpi=100)
+    print(f"figures in {args.out}")
+
+
 def main(argv=None):
     if argv is None:
         argv = sys.argv[1:]
@@ -421,6 +508,7 @@ def main(argv=None):
     a.add_argument("--osph", action="append", help="osph_impact key=value")
     a.add_argument("--ranks", type=int, default=2)
     a.add_argument("--threads", type=int, default=2)
+    a.add_argument("--times", type=float, nargs="*", help="OpenSPH: also the states at these earlier times [s] (one run each)")
     a.add_argument("--reac-time", type=float, default=1.0, help="OpenSPH's N-body phase of the sph row [s] (the cells run it)")
     b = sub.add_parser("nbody")
     b.add_argument("scene", choices=sorted(SCENES))
@@ -436,10 +524,12 @@ def main(argv=None):
     t.add_argument("--label", help="pyrotsph: the SPH row whose t = 0 state is read")
     t.add_argument("--osph", action="append")
     t.add_argument("--threads", type=int, default=2)
+    fg = sub.add_parser("figures")
+    fg.add_argument("--out", default=os.path.join(REPO, "docs", "figures"))
     c = sub.add_parser("table")
     c.add_argument("--figure")
     args = ap.parse_args(argv)
-    {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "target": target, "table": table}[args.cmd](args)
+    {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "target": target, "figures": figures, "table": table}[args.cmd](args)
     return 0
 
 
