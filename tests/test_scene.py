@@ -132,6 +132,31 @@ def test_reference_preset_resolves_to_the_method_values_and_explicit_values_win(
     assert d.numerics.evolve_h is True and d.numerics.preset is None
 
 
+def test_opensph_preset_is_reference_plus_its_warm_start_and_both_bodies_start_with_it():
+    """numerics.preset = "opensph" (docs/reference.md): the reference preset's values, plus
+    OpenSPH's initial state (1 kJ/kg in both bodies, 10 s of stabilisation at 0.01/s that never
+    stops early, the impactor 4 h from contact); the energy reaches both bodies' particles."""
+    from pyrotsph.phases.fragment import impactor_particles
+    from pyrotsph.phases.stabilize import target_particles
+    from pyrotsph.scene import PRESETS
+
+    s = scene_from_dict({"numerics": {"preset": "opensph"}, "target": {"particles": 300}})
+    for sec, vals in PRESETS["reference"].items():
+        for k, v in vals.items():
+            if (sec, k) != ("impactor", "gap"):
+                assert getattr(getattr(s, sec), k) == v, (sec, k)
+    assert (s.material.initial_energy, s.stabilization.time, s.stabilization.delta, s.stabilization.tolerance,
+            s.impactor.gap) == (1e3, 10.0, 0.01, 0.0, 4.0)
+    tgt = target_particles(s)
+    assert (tgt.e == 1e3).all()
+    assert (impactor_particles(s, tgt).e == 1e3).all()
+    # the default stays cold, and a cold scene's keys do not see the new field
+    d = scene_from_dict({})
+    assert d.material.initial_energy == 0.0 and (target_particles(d).e == 0.0).all()
+    with pytest.raises(SceneError, match="material.initial_energy"):
+        scene_from_dict({"material": {"initial_energy": -1.0}})
+
+
 def test_unknown_preset_is_a_scene_error_naming_the_field():
     with pytest.raises(SceneError, match="numerics.preset"):
         scene_from_dict({"numerics": {"preset": "fastest"}})
