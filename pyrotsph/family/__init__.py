@@ -25,13 +25,14 @@ an infinite period) plus a ``"units"`` entry; docs/analysis.md lists the keys.
 """
 from ._util import _jsonable
 from .fragments import Fragments, fragments, friends_of_friends
-from .sfd import SFD, sfd, sfd_slope
+from .sfd import RESOLUTION_MULTIPLE, SFD, SFDFit, particle_diameter, sfd, sfd_fit, sfd_slope
 from .remnant import (BoundMass, LargestRemnant, MomentumTransfer, SpinChange, bound_mass, largest_remnant,
                       momentum_transfer, spin_change, transfer_efficiency)
 from .ejecta import EjectedMass, angle_average, angle_weights, ejected_mass, ejected_mass_ratio
 from .summary import FamilySummary, summarize
 
-__all__ = ["Fragments", "fragments", "friends_of_friends", "SFD", "sfd", "sfd_slope",
+__all__ = ["Fragments", "fragments", "friends_of_friends", "SFD", "sfd", "SFDFit", "sfd_fit", "sfd_slope",
+           "particle_diameter", "RESOLUTION_MULTIPLE",
            "LargestRemnant", "largest_remnant", "BoundMass", "bound_mass", "SpinChange", "spin_change",
            "transfer_efficiency", "MomentumTransfer", "momentum_transfer",
            "EjectedMass", "ejected_mass", "ejected_mass_ratio", "angle_weights", "angle_average",

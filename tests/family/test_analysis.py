@@ -287,8 +287,8 @@ def test_summary_is_json():
     assert d["spin_change"]["delta_omega"] == pytest.approx(-0.1 * w0)
     assert d["momentum_transfer"]["gamma"] < 0
     assert d["sfd"]["count"] == [1, 2, 3, 4]
-    # everything is defined here except the slope of an SFD of 3 fragments
-    assert d["sfd"]["slope"] is None and list(d["undefined"]) == ["sfd.slope"]
+    # everything is defined here except the slope of the SFD (no target particle size given)
+    assert d["sfd"]["slope"] is None and sorted(d["undefined"]) == ["sfd.fit", "sfd.slope"]
 
 
 def test_summary_undefined_quantities_are_null_with_a_reason():
@@ -304,7 +304,7 @@ def test_summary_undefined_quantities_are_null_with_a_reason():
     assert d["largest"]["period"] is None and d["spin_change"]["period_initial"] is None
     assert d["spin_change"]["period_final"] is None and d["spin_change"]["delta_omega"] == 0.0
     assert set(d["undefined"]) == {"momentum_transfer.gamma", "largest.period", "spin_change.period_initial",
-                                   "spin_change.period_final", "sfd.slope"}
+                                   "spin_change.period_final", "sfd.slope", "sfd.fit"}
     assert "head-on" in d["undefined"]["momentum_transfer.gamma"]
     # no impactor, no target spin given: the whole parts are null, with the reason
     d = an.summarize(f).to_dict()
@@ -313,20 +313,6 @@ def test_summary_undefined_quantities_are_null_with_a_reason():
     # the direct functions still refuse an undefined gamma
     with pytest.raises(ValueError, match="^l_impactor:"):
         an.momentum_transfer(f, 0.0, 0.0)
-
-
-def test_sfd_slope_of_a_power_law():
-    q = -2.5
-    k = np.arange(1, 41)
-    d_frag = 1e3 * k ** (1 / q)  # N(>= D_k) = k exactly: N = (D / 1 km)^q
-    f = spheres(ph.sphere_mass(np.concatenate([[10e3], d_frag])), np.arange(41.0)[:, None] * [[1e5, 0, 0]],
-                np.zeros((41, 3)))
-    np.testing.assert_allclose(f.diameter[1:], d_frag, rtol=1e-12)
-    # fitted over the fragments at least twice the smallest (k <= 40 / 2^2.5 = 7.07: 7 points)
-    assert an.sfd_slope(f) == pytest.approx(q, rel=1e-9)
-    with pytest.raises(ValueError, match="^fragments: too few for a slope: 7 distinct"):
-        an.sfd_slope(f, min_points=8)
-    assert an.summarize(f).to_dict()["sfd"]["slope"] == pytest.approx(q, rel=1e-9)
 
 
 # --- validation --------------------------------------------------------------------------------

@@ -122,7 +122,7 @@ def test_harness_on_a_tiny_scene(tmp_path, capsys):
         assert set(acc.COLUMNS) <= set(r), set(acc.COLUMNS) - set(r)
         assert r["cpu_s"] > 0 and r["peak_rss_mb"] > 10 and r["sph_steps"] > 0 and r["wall_s"] > 0
     ref, half, quarter = t["rows"]
-    assert all(ref[f"err_{k}"] == 0.0 for k in acc.ERRORS if "budget" not in k and k != "mu_ej")
+    assert all(ref[f"err_{k}"] == 0.0 for k in acc.ERRORS if "budget" not in k and k not in ("mu_ej", "sfd_slope"))
     # coarser is worse: the hand-off fields and the largest remnant
     for k in ("err_handoff_energy", "err_lr_mass_fraction"):
         assert quarter[k] > half[k] > 0.0, k
@@ -130,6 +130,10 @@ def test_harness_on_a_tiny_scene(tmp_path, capsys):
     s = json.load(open(out / "cases" / ref["id"] / "summary.json"))
     assert ref["lr_mass_fraction"] == s["largest"]["mass_fraction"]
     assert ref["ejected_mass"] == s["ejected"]["ejected_mass"]
+    # the SFD's slope is the summary's (undefined in runs this small: NaN, and so its error)
+    q = s["sfd"]["fit"]["slope"]
+    assert (ref["sfd_slope"] == q and ref["err_sfd_slope"] == 0.0) if q is not None else \
+        (math.isnan(ref["sfd_slope"]) and math.isnan(ref["err_sfd_slope"]) and "sfd.slope" in s["undefined"])
     assert half["err_ejected_mass"] == pytest.approx(abs(half["ejected_mass"] / ref["ejected_mass"] - 1), rel=1e-12)
     assert os.path.getsize(out / "accuracy.h5") > 0 and os.path.getsize(out / "convergence.png") > 1000
     assert os.path.getsize(out / "accuracy_lr_mass_fraction.png") > 1000

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from pyrotsph.studies import campaign as cp
-from pyrotsph import physics
+from pyrotsph import family, physics
 from pyrotsph.scene import load_scene
 from conftest import REPO
 
@@ -36,6 +36,7 @@ def _camp(tmp_path, **extra):
 
 
 SLOPE = -2.5
+FIT_SLOPE = -1.234
 
 
 def _fake_summary(case):
@@ -44,13 +45,20 @@ def _fake_summary(case):
     f = sc.target.omega(sc.material.rho0) / physics.critical_omega(sc.material.rho0)
     m_tot = 1e15
     ej = 1e12 * (1 + f) * (2.0 if sc.impactor.angle_deg > 0 else 1.0)
-    d = 1e3 * np.arange(1, 201) ** (1 / SLOPE)  # N(>=D_k) = k: an exact power law ...
-    d[0] = 9e3  # ... but for the largest remnant, which the fit leaves out
+    # N(>=D_k) = k: an exact power law, 50 sizes above the fit's limit 2 d_p (d_p of the scene) ...
+    dp = family.particle_diameter(sc.target.diameter, sc.target.particles)
+    d = 2 * dp * 50 ** (-1 / SLOPE) * np.arange(1, 201) ** (1 / SLOPE)
+    d = np.concatenate([[2 * d[0]], d])  # ... and the largest remnant, which the fit leaves out
+    # the SFD fit as the run reports it (a slope the table must take as it is), except for the
+    # cases with a negative angle: a summary.json of before, with no fit (the table fits its SFD)
+    fit = {"slope": FIT_SLOPE, "slope_error": 0.1, "d_min": 2 * dp, "d_max": d[1], "n_sizes": 50,
+           "n_fragments": 50, "particle_diameter": dp, "multiple": 2.0, "min_sizes": 5, "samples": 200,
+           "reason": None} if sc.impactor.angle_deg > 0 else None
     return {"total_mass": m_tot, "largest": {"mass": m_tot - ej, "mass_fraction": (m_tot - ej) / m_tot},
             "bound": {"ejected_mass": 123.0},  # the bound-mass definition: must not be used
             "spin_change": {"delta_omega": 1e-5 * sc.impactor.angle_deg},
             "momentum_transfer": {"gamma": 0.5 + f}, "n_fragments": 200,
-            "sfd": {"diameter": list(d)}, "wall_time_s": {"total": 1.0}}
+            "sfd": {"diameter": list(d), **({"fit": fit} if fit else {})}, "wall_time_s": {"total": 1.0}}
 
 
 class FakeRunner:
@@ -148,7 +156,11 @@ def test_run_skip_fail_resume_and_table(tmp_path):
         assert row["ejected_mass_kg"] == pytest.approx(ej, rel=1e-9)  # M_tot - M_lr, not bound mass
         assert row["mu_ej"] == pytest.approx(1 + f, rel=1e-9)
         assert row["gamma"] == pytest.approx(0.5 + f, rel=1e-12)
-        assert row["sfd_slope"] == pytest.approx(SLOPE, rel=1e-9)
+        if row["angle_deg"] > 0:  # the summary's fit, as the run wrote it
+            assert row["sfd_slope"] == FIT_SLOPE and row["sfd_slope_error"] == 0.1 and row["sfd_fit_sizes"] == 50
+        else:  # no fit in the summary: the same fit (pyrotsph.family.sfd_fit) of its SFD
+            assert row["sfd_slope"] == pytest.approx(SLOPE, rel=1e-9) and row["sfd_fit_sizes"] == 50
+            assert 0 < row["sfd_slope_error"] < 1
         assert row["wall_time_s"] > 0
     # the files hold the same table
     back, bsfd = cp.read_table(c.h5_file)

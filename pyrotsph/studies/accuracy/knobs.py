@@ -68,6 +68,7 @@ ERRORS = {
     "delta_omega": ("|dw - dw_ref| / w_0, dw the largest remnant's spin change, w_0 the target's spin", "1"),
     "gamma": ("|gamma - gamma_ref|", "1"),
     "largest10": ("rms over k <= 10 of ln(D_k / D_k,ref), the k-th largest fragment's diameter", "1"),
+    "sfd_slope": ("|q - q_ref|, q the SFD's slope (summary.json sfd.fit: pyrotsph.family.sfd_fit)", "1"),
     "handoff_damage": ("|<D>_m - <D>_m,ref|, the mass-weighted mean damage at the hand-off", "1"),
     "handoff_speed": ("|v_rms - v_rms,ref| / v_rms,ref, mass-weighted rms speed at the hand-off", "1"),
     "handoff_energy": ("|<e>_m - <e>_m,ref| / <e>_m,ref, mass-weighted specific internal energy", "1"),
@@ -83,7 +84,7 @@ COLUMNS = {
     "id": "", "label": "", "knob": "", "role": "", "status": "", "overrides": "", "particles": "1",
     # observables
     "lr_mass_fraction": "1", "ejected_mass": "kg", "mu_ej": "1", "delta_omega": "rad/s", "gamma": "1",
-    "largest10": "m", "n_fragments": "1", "handoff_damage": "1", "handoff_speed": "m/s",
+    "largest10": "m", "sfd_slope": "1", "n_fragments": "1", "handoff_damage": "1", "handoff_speed": "m/s",
     "handoff_energy": "J/kg", "energy_budget": "1", "momentum_budget": "1", "angular_momentum_budget": "1",
     # cost
     "cost_s": "s", "wall_s": "s", "wall_stabilization_s": "s", "wall_fragmentation_s": "s", "wall_nbody_s": "s",

@@ -26,6 +26,13 @@ def _f(v):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
 
 
+def _slope(summary, case) -> float:
+    """The SFD's slope of a case: the one fit of the package (campaign.sfd_fit, as the summary
+    reports it); NaN when undefined."""
+    fit = cp.sfd_fit(summary, case.scene)
+    return float(fit.slope) if fit is not None else math.nan
+
+
 def measure(case: cp.Case) -> dict:
     """The observables and costs of a finished case (NaN where missing)."""
     s = _json(case.summary_file) or {}
@@ -37,6 +44,7 @@ def measure(case: cp.Case) -> dict:
            "delta_omega": _f((s.get("spin_change") or {}).get("delta_omega")),
            "gamma": _f((s.get("momentum_transfer") or {}).get("gamma")),
            "largest10": sfd[:10].tolist(), "n_fragments": _f(s.get("n_fragments")),
+           "sfd_slope": _slope(s, case),
            "mu_ej": math.nan}
     cons = (s.get("conservation") or {}).get("fragmentation") or {}
     for k in ("energy", "momentum", "angular_momentum"):
@@ -88,6 +96,7 @@ def errors(row: dict, ref: dict, omega0: float) -> dict:
          "delta_omega": abs(row["delta_omega"] - ref["delta_omega"]) / omega0 if omega0 > 0 else math.nan,
          "gamma": abs(row["gamma"] - ref["gamma"]),
          "largest10": float(np.sqrt(np.mean(np.log(a[:k] / b[:k]) ** 2))) if k else math.nan,
+         "sfd_slope": abs(row.get("sfd_slope", math.nan) - ref.get("sfd_slope", math.nan)),
          "handoff_damage": abs(row["handoff_damage"] - ref["handoff_damage"]),
          "handoff_speed": _rel(row["handoff_speed"], ref["handoff_speed"]),
          "handoff_energy": _rel(row["handoff_energy"], ref["handoff_energy"]),

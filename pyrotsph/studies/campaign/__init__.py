@@ -13,12 +13,12 @@ from .planning import (CAMPAIGN_KEYS, DEFAULT_LAUNCHER, STILL, Campaign, Campaig
 from .casefiles import _toml_value, _write_json, case_state, read_status, scene_toml
 from .running import (_stab_key, available_cores, find_mpirun, launch_command, mpirun_runner, run_campaign,
                       run_case)
-from .reading import COLUMNS, SUMMARY_FIELDS, aggregate, case_inputs, read_table, sfd_slope, summary_fields
+from .reading import COLUMNS, SUMMARY_FIELDS, aggregate, case_inputs, read_table, sfd_fit, summary_fields
 from .plots import write_campaign_plots
 from .cli import list_cases, main
 
 __all__ = ["CAMPAIGN_KEYS", "DEFAULT_LAUNCHER", "STILL", "Campaign", "CampaignError", "Case",
            "campaign_from_dict", "load_campaign", "physics_key", "case_state", "read_status", "scene_toml",
            "available_cores", "find_mpirun", "launch_command", "mpirun_runner", "run_campaign", "run_case",
-           "COLUMNS", "SUMMARY_FIELDS", "aggregate", "case_inputs", "read_table", "sfd_slope", "summary_fields",
+           "COLUMNS", "SUMMARY_FIELDS", "aggregate", "case_inputs", "read_table", "sfd_fit", "summary_fields",
            "write_campaign_plots", "list_cases", "main"]

@@ -62,21 +62,29 @@ def summary_fields(summary: dict) -> dict:
     return out
 
 
-def sfd_slope(diameters, min_points=3):
-    """Slope q of the cumulative SFD, N(>D) ~ D^q: least squares of log N against log D over
-    the fragments other than the largest remnant that are at least twice as large as the
-    smallest fragment (bodies of about one SPH particle are the resolution limit). NaN with
-    fewer than ``min_points`` distinct sizes."""
-    d = np.asarray(diameters, dtype=float)
-    d = np.sort(d[np.isfinite(d) & (d > 0)])[::-1]
-    if len(d) < 2:
-        return math.nan
-    s = family.sfd(d)
-    keep = (np.arange(len(s.diameter)) >= 1) & (s.diameter >= 2.0 * d[-1])
-    x, y = np.log10(s.diameter[keep]), np.log10(s.count[keep])
-    if len(np.unique(x)) < min_points:
-        return math.nan
-    return float(np.polyfit(x, y, 1)[0])
+def sfd_fit(summary: dict, scene) -> family.SFDFit | None:
+    """The SFD's power-law fit of a case: the one its summary.json reports (``sfd.fit``, written
+    by :func:`pyrotsph.family.sfd_fit` in the run: the summary and the table agree); for a
+    summary written before the fit was reported, the same function on its ``sfd.diameter`` with
+    the particle size of ``target.particles``. None without an SFD."""
+    sfd = summary.get("sfd") if isinstance(summary, dict) else None
+    if not isinstance(sfd, dict):
+        return None
+    fit = sfd.get("fit")
+    if isinstance(fit, dict):
+        kw = {f: fit.get(f) for f in ("slope", "slope_error", "d_min", "d_max", "n_sizes", "n_fragments",
+                                      "particle_diameter", "multiple", "min_sizes", "samples", "reason")}
+        for k in ("slope", "slope_error", "d_max"):
+            kw[k] = _number(kw[k])
+        return family.SFDFit(**kw)
+    try:
+        d = np.asarray(sfd.get("diameter") or [], dtype=float).ravel()
+    except (TypeError, ValueError):
+        return None
+    d = d[np.isfinite(d) & (d > 0)]
+    if len(d) == 0:
+        return None
+    return family.sfd_fit(d, family.particle_diameter(scene.target.diameter, scene.target.particles))
 
 
 # column -> unit; the documented table (docs/campaigns.md)
@@ -86,7 +94,8 @@ COLUMNS = {
     "period_over_pcrit": "1", "impactor_diameter_m": "m", "q_ratio": "1", "speed_m_s": "m/s",
     "angle_deg": "deg",
     "lr_mass_fraction": "1", "ejected_mass_kg": "kg", "ejected_fraction": "1", "mu_ej": "1",
-    "delta_omega_rad_s": "rad/s", "gamma": "1", "sfd_slope": "1", "n_fragments": "1",
+    "delta_omega_rad_s": "rad/s", "gamma": "1", "sfd_slope": "1", "sfd_slope_error": "1", "sfd_fit_sizes": "1",
+    "n_fragments": "1",
     "wall_time_s": "s",
 }
 _TEXT = ("id", "role", "status", "error", "still_id")
@@ -123,6 +132,7 @@ def aggregate(campaign: Campaign, write=True):
                 state, st = "failed", {**st, "error": f"unreadable summary.json: {e}"}
         f = summary_fields(summ)
         sfds[c.id] = f["sfd_diameter_m"]
+        fit = sfd_fit(summ, c.scene)
         wall = st.get("wall_time_s")
         row = {"index": c.index, "id": c.id, "role": c.role, "status": state,
                "error": (st.get("error") or "") if state in ("failed", "interrupted") else "",
@@ -130,7 +140,9 @@ def aggregate(campaign: Campaign, write=True):
                "lr_mass_fraction": f["lr_mass_fraction"], "ejected_mass_kg": f["ejected_mass_kg"],
                "ejected_fraction": f["ejected_mass_kg"] / f["total_mass_kg"],
                "mu_ej": math.nan, "delta_omega_rad_s": f["delta_omega_rad_s"], "gamma": f["gamma"],
-               "sfd_slope": sfd_slope(f["sfd_diameter_m"]), "n_fragments": f["n_fragments"],
+               "sfd_slope": fit.slope if fit else math.nan,
+               "sfd_slope_error": fit.slope_error if fit else math.nan,
+               "sfd_fit_sizes": float(fit.n_sizes) if fit else math.nan, "n_fragments": f["n_fragments"],
                "wall_time_s": _number(wall) if wall is not None else f["wall_time_s"]}
         for p in campaign.axes:
             row[f"axis:{p}"] = _fmt(c.values[p]) if p in c.values else ""
