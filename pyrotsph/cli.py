@@ -5,12 +5,17 @@
     pyrotsph fragment SCENE    stabilise + the SPH fragmentation phase
     pyrotsph run SCENE         the whole experiment (fragmentation, hand-off, reaccumulation,
                                analysis) — what the README's main job runs; again on the same
-                               scene: reports the existing results (or only redoes the analysis
-                               if the N-body end state, reaccumulated.h5, is there)
+                               scene: reports the existing results and writes any missing
+                               output again (or only redoes the analysis if the N-body end
+                               state, reaccumulated.h5, is there)
     pyrotsph analyse OUTDIR    redo the analysis from OUTDIR/reaccumulated.h5, no simulation
     pyrotsph campaign FILE     a matrix of runs (docs/campaigns.md; `pyrotsph campaign -h`)
     pyrotsph accuracy SCENE    run time against error: reference + variants (docs/accuracy.md;
                                `pyrotsph accuracy -h`)
+
+output.dir holds the results of one scene: stabilize, fragment and run refuse a folder that holds
+another scene's results (``pyrotsph: output.dir: ...``, exit 2) unless ``--fresh``, which removes
+the earlier outputs first.
 
 A mistake in the input prints ``pyrotsph: <what was wrong>`` and exits with 2; a LAMMPS error
 in a run prints ``pyrotsph: LAMMPS error: <message> (log: <file>)`` and exits with 1.
@@ -40,9 +45,21 @@ def cmd_check(scene, args) -> int:
     return 0
 
 
+def _own_output(scene, args, command):
+    """output.dir holds one scene's results: refuse another scene's folder, or with --fresh
+    clear what the command writes (pyrotsph.outputs)."""
+    from . import outputs
+
+    if args.fresh:
+        outputs.clear(scene, command)
+    else:
+        outputs.check_owner(scene)
+
+
 def cmd_stabilize(scene, args) -> int:
     from .phases.stabilize import stabilized_target
 
+    _own_output(scene, args, "stabilize")
     _, info = stabilized_target(scene, workdir=os.path.expanduser(scene.output.dir), progress=not args.no_progress,
                                 resume=not args.fresh)
     _print(json.dumps({k: v for k, v in info.items() if k != "history"}, default=str))
@@ -52,6 +69,7 @@ def cmd_stabilize(scene, args) -> int:
 def cmd_fragment(scene, args) -> int:
     from .phases.fragment import run_fragmentation
 
+    _own_output(scene, args, "fragment")
     r = run_fragmentation(scene, progress=not args.no_progress, resume=not args.fresh)
     _print(f"results {'exist' if r.already_done else 'written'}: {r.results_file}"
            + (" (--fresh redoes the phase)" if r.already_done else ""))
@@ -112,7 +130,9 @@ def _parser():
     ap.add_argument("scene", help="scene TOML file (analyse: the output folder of a run)")
     ap.add_argument("--out", help="override output.dir")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("--fresh", action="store_true", help="ignore checkpoints and finished results (start over)")
+    ap.add_argument("--fresh", action="store_true",
+                    help="start over: remove the outputs of an earlier run in output.dir (pyrotsph's files only; "
+                         "also another scene's results, which are otherwise refused)")
     ap.add_argument("--stationary-reference", action="store_true",
                     help="run: also run a non-rotating target and report mu_ej (Eq. 22)")
     ap.add_argument("--debug", action="store_true", help="show Python tracebacks of errors")

@@ -3,11 +3,13 @@ reaccumulate (N-body) and analyse the synthetic family. This is what ``pyrotsph 
 
     from pyrotsph import load_scene, run_experiment
     summary = run_experiment(load_scene("inputs/default.toml"))
+    summary.largest.mass_fraction, summary.sfd.slope
 
 Writes to ``output.dir``: fragmentation.h5 (+ dumps, checkpoint), reaccumulated.h5 (the N-body
-end state, written before the analysis), family.h5, summary.json, sfd.png, damage.png,
-energy.png. Keys of summary.json: docs/output.md and docs/analysis.md. ``analyse(out_dir)``
-redoes the analysis from reaccumulated.h5 without simulating.
+end state, written before the analysis), family.h5, the plots and last summary.json (each
+file atomically). Keys of summary.json: docs/output.md and docs/analysis.md.
+``analyse(out_dir)`` redoes the analysis from reaccumulated.h5 without simulating;
+``pyrotsph.load(out_dir)`` reads everything back (:mod:`pyrotsph.outputs`).
 """
 from __future__ import annotations
 
@@ -17,12 +19,12 @@ import time
 
 import numpy as np
 
-from . import family
+from . import family, outputs
 from . import budgets, physics
 from .phases import end_state
 from .phases.handoff import handoff
 from .phases.nbody import Escaped, run_reaccumulation
-from .family.plots import write_plots
+from .family.plots import PLOTS, write_plots
 from .phases.fragment import run_fragmentation
 from .engine.sph_output import read_diagnostics
 from .engine.sph_run import _comm, _log
@@ -41,35 +43,81 @@ def _sph_all(frag) -> dict:
 
 
 def run_experiment(scene: Scene, *, progress=True, resume=True, stationary_reference=False) -> dict:
-    """Run the whole chain; returns the summary dict (also written to summary.json).
+    """Run the whole chain; returns the summary (a dict whose keys are also attributes,
+    :class:`pyrotsph.outputs.Summary`; also written to summary.json).
 
-    resume: reuse what exists for this scene (same :func:`pyrotsph.phases.end_state.scene_key`) in
-    output.dir: a summary.json is returned as it is; a reaccumulated.h5 (the N-body end state)
-    is analysed without simulating again; otherwise the SPH phases resume from their checkpoint.
-    resume=False (``--fresh``) recomputes everything.
+    output.dir holds the results of one scene: if it holds another scene's (another
+    :meth:`Scene.key`), :class:`pyrotsph.outputs.OutputDirError` (``output.dir: ...``) is raised
+    and nothing is written, unless resume=False.
+
+    resume: reuse what exists for this scene in output.dir: a summary.json is returned as it is
+    (any other analysis output that is missing, e.g. a plot, is written again from
+    reaccumulated.h5); a reaccumulated.h5 (the N-body end state) is analysed without simulating
+    again; otherwise the SPH phases resume from their checkpoint. resume=False (``--fresh``)
+    removes the outputs of any earlier run in output.dir (pyrotsph's files only,
+    :func:`pyrotsph.outputs.clear`) and recomputes everything.
 
     stationary_reference: also run the same impact into a non-rotating target (in
     <output.dir>/stationary) and report the ejected-mass ratio mu_ej = M_ej / M_ej(stationary)
     (the method's Eq. 22, M_ej all fragments but the largest remnant) under "ejected_mass_ratio"."""
-    if stationary_reference:
-        ref = stationary_scene(scene)
-        d_ref = run_experiment(ref, progress=progress, resume=resume)
-        d = run_experiment(scene, progress=progress, resume=resume)
+    ref = stationary_scene(scene) if stationary_reference else None
+    if resume:
+        for sc in (scene, ref):
+            if sc is not None:
+                outputs.check_owner(sc)
+    else:
+        outputs.clear(scene, "run")
+    if ref is not None:
+        d_ref = _run_one(ref, progress, resume)
+        d = _run_one(scene, progress, resume)
         return _with_reference(d, d_ref, os.path.expanduser(scene.output.dir))
+    return _run_one(scene, progress, resume)
+
+
+def _run_one(scene: Scene, progress, resume) -> dict:
     out = os.path.expanduser(scene.output.dir)
     key = end_state.scene_key(scene)
     if resume:
         old = _existing_summary(out, key)
         if old is not None:
-            _log(f"results for this scene exist: {os.path.join(out, 'summary.json')} (--fresh recomputes "
-                 f"everything; 'pyrotsph analyse {out}' redoes the analysis)")
-            return old
+            lost = [n for n in outputs.missing(scene) if n != "summary.json"]
+            if not lost:
+                _log(f"results for this scene exist: {os.path.join(out, 'summary.json')} (--fresh recomputes "
+                     f"everything; 'pyrotsph analyse {out}' redoes the analysis)")
+            else:
+                _complete(scene, old, lost)
+            dumps = outputs.missing_dumps(scene)
+            if dumps:
+                _log(f"the dumps {', '.join(dumps)} are missing (fragmentation.h5 holds the same snapshots; "
+                     "--fresh runs the SPH phase again to write them)")
+            return outputs.Summary(old)
         state = end_state.load(os.path.join(out, end_state.FILENAME), key)
         if state is not None:
             _log(f"the N-body end state of this scene is in {os.path.join(out, end_state.FILENAME)}: "
                  "analysis only, no new simulation")
             return analyse_state(scene, state)
     return analyse_state(scene, simulate(scene, progress=progress, resume=resume))
+
+
+def _complete(scene: Scene, d: dict, lost: list):
+    """Write the analysis outputs ``lost`` (missing beside an existing summary.json, e.g. after an
+    interruption) again from reaccumulated.h5; the others and summary.json stay as they are."""
+    out = os.path.expanduser(scene.output.dir)
+    state = end_state.load(os.path.join(out, end_state.FILENAME), d.get("scene_key"))
+    if state is None:
+        _log(f"results for this scene exist, but {', '.join(lost)} are missing and so is {end_state.FILENAME}: "
+             "they cannot be written again (--fresh recomputes the run)")
+        return
+    _log(f"results for this scene exist, but {', '.join(lost)} are missing: writing them again from "
+         f"{os.path.join(out, end_state.FILENAME)} (nothing else is recomputed)")
+    frags, _ = _bodies(scene, state)
+    if _comm().rank == 0:
+        if "family.h5" in lost:
+            _write_family(os.path.join(out, "family.h5"), frags, d)
+        plots = [n for n in lost if n in PLOTS]
+        if plots:
+            _write_plots(out, frags, plots)
+    _comm().Barrier()
 
 
 def stationary_scene(scene: Scene) -> Scene:
@@ -91,7 +139,7 @@ def _existing_summary(out, key):
             d = json.load(f)
     except (OSError, ValueError):
         return None
-    return d if d.get("scene_key") == key else None
+    return d if isinstance(d, dict) and d.get("scene_key") == key else None
 
 
 def _with_reference(d, d_ref, out):
@@ -113,13 +161,19 @@ def _with_reference(d, d_ref, out):
     else:
         _log(f"mu_ej = M_ej / M_ej(stationary) = {mu:.4g}")
     if _comm().rank == 0:
-        _write_json(os.path.join(out, "summary.json"), d)
+        import shutil
+
         import h5py
 
-        with h5py.File(os.path.join(out, "family.h5"), "a") as f:
-            f.attrs["summary"] = _dumps(d)
+        def family_with(tmp):
+            shutil.copyfile(os.path.join(out, "family.h5"), tmp)
+            with h5py.File(tmp, "a") as f:
+                f.attrs["summary"] = _dumps(d)
+
+        outputs.replace_atomically(family_with, os.path.join(out, "family.h5"))
+        _write_json(os.path.join(out, "summary.json"), d)
     _comm().Barrier()
-    return d
+    return outputs.Summary(d)
 
 
 def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumulated:
@@ -184,7 +238,9 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
         handoff={"spheres": len(spheres), "mass": spheres.mass, "momentum": spheres.momentum,
                  "angular_momentum": spheres.angular_momentum()},
         removed=ho.removed, wall_sph=t_frag, stabilization_cached=bool(frag.stabilization.get("cached")),
-        conservation=budgets.summary(read_diagnostics(frag.results_file), sph, ho, res if re.enabled else None, warn=_log), **nb)
+        conservation=budgets.summary(read_diagnostics(frag.results_file), sph, ho, res if re.enabled else None, warn=_log),
+        target_particles=int(np.count_nonzero(np.asarray(sph["type"]) == 1)),
+        history=end_state.history_columns(res.history if re.enabled else []), **nb)
     path = os.path.join(out, end_state.FILENAME)
     if comm.rank == 0:
         end_state.save(path, state)
@@ -207,8 +263,14 @@ def analyse(out_dir) -> dict:
         return analyse_state(end_state.scene_from_saved(state.scene, folder), state)
 
     d = one(out)
-    if os.path.exists(os.path.join(out, "stationary", end_state.FILENAME)):
-        d = _with_reference(d, one(os.path.join(out, "stationary")), out)
+    ref = os.path.join(out, "stationary")
+    saved = end_state.load(os.path.join(ref, end_state.FILENAME))
+    if saved is not None:
+        mine = stationary_scene(end_state.scene_from_saved(d["scene"], out)).key()
+        if saved.scene_key == mine:
+            d = _with_reference(d, one(ref), out)
+        else:
+            _log(f"{ref} holds the results of another scene than this run's stationary reference: not used for mu_ej")
     return d
 
 
@@ -243,10 +305,14 @@ def _analyse(scene, st, out):
     d["conservation"] = st.conservation
     if getattr(scene, "auto_log", None):
         d["auto"] = scene.auto_log
+    fit = (d.get("sfd") or {}).get("fit") or {}
+    if fit.get("slope") is not None:
+        _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} (bootstrap) from "
+             f"{fit['n_sizes']} sizes with D >= {fit['d_min']:.4g} m = {fit['multiple']:g} x the target particle size")
     if comm.rank == 0:
         _write_outputs(out, frags, d)
     comm.Barrier()
-    return d
+    return outputs.Summary(d)
 
 
 def _bodies(scene, st):
@@ -283,13 +349,22 @@ def _family_summary(scene, st, frags) -> dict:
         l_imp = geo.angular_momentum
     # M_tot: the SPH mass at the hand-off, which already holds the vapour removed there
     summ = family.summarize(frags, total_mass=st.sph_mass, target_omega=omega_t, axis=axis,
-                            l_target=I_t * omega_t if l_imp is not None else None, l_impactor=l_imp)
+                            l_target=I_t * omega_t if l_imp is not None else None, l_impactor=l_imp,
+                            particle_diameter=target_particle_diameter(scene, st))
     d = summ.to_dict()
     d["ejected_mass_ratio"] = None
     d["undefined"]["ejected_mass_ratio"] = (
         "the target does not spin: this run is the stationary reference itself" if omega_t == 0 else
         "no stationary reference run (pyrotsph run --stationary-reference runs one and gives mu_ej)")
     return d
+
+
+def target_particle_diameter(scene, st=None) -> float:
+    """d_p [m], the diameter of the sphere of one target particle's volume (V_t / N): where the
+    SFD's fit starts (family.RESOLUTION_MULTIPLE d_p). N: the target's SPH particles of the run
+    (``st.target_particles``), or target.particles for an end state of before."""
+    n = getattr(st, "target_particles", None) or scene.target.particles
+    return family.particle_diameter(scene.target.diameter, n)
 
 
 def _add_run_records(d: dict, scene, st):
@@ -320,13 +395,12 @@ def _contacts(scene, agg) -> dict:
 
 
 def _write_outputs(out, frags, d):
-    """summary.json, family.h5 and the plots (rank 0), and the largest remnant in the log."""
-    _write_json(os.path.join(out, "summary.json"), d)
+    """family.h5, the plots and last summary.json (rank 0; each atomically, so a file is there
+    whole or not at all, and summary.json marks a finished analysis), and the largest remnant
+    in the log."""
     _write_family(os.path.join(out, "family.h5"), frags, d)
-    try:
-        write_plots(out, frags, os.path.join(out, "fragmentation.h5"))
-    except Exception as e:  # plots are a convenience: never lose the numbers for them
-        _log(f"plots skipped: {e}")
+    _write_plots(out, frags)
+    _write_json(os.path.join(out, "summary.json"), d)
     lr = d["largest"]
     _log(f"largest remnant: M_lr/M_tot = {lr['mass_fraction']:.4f}, D = {lr['diameter']:.4g} m, "
          f"P = {lr['period'] / 3600 if lr.get('period') else float('inf'):.4g} h; "
@@ -335,15 +409,39 @@ def _write_outputs(out, frags, d):
          f"summary in {os.path.join(out, 'summary.json')}")
 
 
+def _write_plots(out, frags, only=None):
+    """The plots (PLOTS; ``only`` these names) in ``out``: drawn in a temporary folder there,
+    then each renamed into place. A plot that fails is logged, never costs the numbers."""
+    import shutil
+    import tempfile
+
+    tmp = tempfile.mkdtemp(prefix=".plots.", dir=out)
+    try:
+        try:
+            write_plots(tmp, frags, os.path.join(out, "fragmentation.h5"))
+        except Exception as e:  # plots are a convenience: never lose the numbers for them
+            _log(f"plots skipped: {e} (a rerun of 'pyrotsph run' draws them again)")
+        for name in os.listdir(tmp):
+            if only is None or name in only:
+                os.replace(os.path.join(tmp, name), os.path.join(out, name))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def _write_json(path, d):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(_dumps(d, indent=1))
-    os.replace(tmp, path)
+    def write(tmp):
+        with open(tmp, "w") as f:
+            f.write(_dumps(d, indent=1))
+
+    outputs.replace_atomically(write, path)
 
 
 def _write_family(path, frags, d):
-    """family.h5: the fragments, the SFD and (attribute "summary") summary.json's content."""
+    """family.h5 (atomically): the fragments, the SFD and (attribute "summary") summary.json's content."""
+    outputs.replace_atomically(lambda tmp: _write_family_to(tmp, frags, d), path)
+
+
+def _write_family_to(path, frags, d):
     import h5py
 
     with h5py.File(path, "w") as f:

@@ -137,6 +137,32 @@ def test_family_h5_equals_summary(rotating, sub):
     assert fam["summary"] == s
 
 
+@pytest.mark.parametrize("sub", ["", "stationary"])
+def test_the_sfd_fit_starts_at_twice_the_runs_target_particle_size(rotating, sub):
+    """d_p from the run's own target particles (fragmentation.h5); the fit (or its reason) is the
+    one function's on the family's diameters; the N-body history is in reaccumulated.h5."""
+    out = os.path.join(rotating[0], sub)
+    s, fam = summary(out), family(out)
+    with h5py.File(os.path.join(out, "fragmentation.h5"), "r") as f:
+        first = f["snapshots"][sorted(f["snapshots"])[0]]
+        n_t = int(np.count_nonzero(first["type"][()] == 1))
+    dp = D_T / n_t ** (1 / 3)
+    fit = s["sfd"]["fit"]
+    assert fit["particle_diameter"] == pytest.approx(dp, rel=1e-12)
+    assert fit["d_min"] == pytest.approx(2 * dp, rel=1e-12)
+    again = analysis.sfd_fit(fam["diameter"], dp).to_dict()
+    assert fit == json.loads(json.dumps(again))
+    assert fit["n_sizes"] == len(np.unique(fam["diameter"][1:][fam["diameter"][1:] >= 2 * dp]))
+    assert (s["sfd"]["slope"] is None) == ("sfd.slope" in s["undefined"])
+    with h5py.File(os.path.join(out, "reaccumulated.h5"), "r") as f:
+        h = {k: f["history"][k][()] for k in f["history"]}
+        assert f.attrs["target_particles"] == n_t
+        assert h["n"][-1] == len(f["spheres/m"])
+    assert h["t"][-1] == pytest.approx(s["reaccumulation"]["t_end"], rel=1e-12)
+    assert np.all(np.diff(h["t"]) > 0)
+    assert h["largest_mass"][-1] == pytest.approx(fam["mass"][0], rel=1e-12)  # the largest remnant stays
+
+
 def test_mu_ej_is_the_ratio_of_the_ejected_masses(rotating):
     out, d = rotating
     m_ej, m_ref = family(out)["mass"][1:].sum(), family(os.path.join(out, "stationary"))["mass"][1:].sum()

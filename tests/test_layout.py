@@ -8,7 +8,7 @@ from conftest import REPO
 
 PKG = os.path.join(REPO, "pyrotsph")
 #: layer of each top-level name under pyrotsph (higher imports lower)
-LAYERS = {"cli": 6, "studies": 5, "experiment": 4, "family": 3, "phases": 2, "engine": 1,
+LAYERS = {"cli": 6, "studies": 5, "experiment": 4, "outputs": 4, "preflight": 4, "family": 3, "phases": 2, "engine": 1,
           "scene": 0, "physics": 0, "particles": 0, "frames": 0, "budgets": 0, "_compat": 0,
           "__init__": 7}  # the package's face: re-exports the public API (lazily)
 

@@ -8,9 +8,12 @@ import numpy as np
 from .sfd import sfd
 from ..engine.sph_output import read_diagnostics, read_snapshot
 
+#: the files write_plots writes (a finished run has each of them; tests/family/test_plots.py)
+PLOTS = ("sfd.png", "damage.png", "energy.png")
+
 
 def write_plots(out, frags, results_file):
-    """sfd.png, damage.png and energy.png in folder ``out``."""
+    """The plots of :data:`PLOTS` (sfd.png, damage.png, energy.png) in folder ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")

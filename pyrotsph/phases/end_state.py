@@ -7,12 +7,15 @@ Layout (SI units; docs/output.md)::
     /            attrs: format, format_version, pyrotsph_version, scene (JSON), scene_key,
                  nbody_ran, t [s], steps, chunks, wall_nbody [s], mass_initial [kg] (read by the
                  N-body phase), sph_mass [kg] (SPH mass at the hand-off, vapour included),
-                 handoff_time [s], wall_sph [s], stabilization_cached, counters (JSON)
+                 handoff_time [s], wall_sph [s], stabilization_cached, counters (JSON),
+                 target_particles (SPH particles of the target: its particle size for the SFD fit)
     /spheres     id, type, x [m], v [m/s], m [kg], r [m], omega [rad/s]: spheres left at the end
     /escaped     id, m, r, x, v, omega, t [s]: fragments removed as escaping, state when removed
     /handoff     attrs: spheres, mass [kg], momentum [kg m/s], angular_momentum [kg m^2/s]
                  (about the origin, spin included) of the spheres handed to the N-body phase
     /removed     attrs: count, mass [kg], momentum, angular_momentum: vapour removed at the hand-off
+    /history     the N-body phase, one row per chunk: t [s], dt [s], steps, n (spheres left),
+                 largest_mass [kg], escaped, merges, ... (as the phase records them)
 
 Written by rank 0 through a temporary file and ``os.replace`` (never half a file).
 """
@@ -77,6 +80,8 @@ class Reaccumulated:
     wall_sph: float  # [s]
     stabilization_cached: bool
     conservation: dict | None = None  # the budgets of every phase (pyrotsph.budgets.summary)
+    target_particles: int | None = None  # SPH particles of the target (None: a file of before)
+    history: dict = dataclasses.field(default_factory=dict)  # N-body phase per chunk: name -> array
 
     @property
     def mass_budget_error(self) -> float:
@@ -89,6 +94,19 @@ class Reaccumulated:
     def handoff_mass_budget_error(self) -> float:
         """(spheres + vapour - SPH) / SPH at the hand-off."""
         return (self.handoff["mass"] + self.removed.mass - self.sph_mass) / self.sph_mass
+
+
+def history_columns(rows: list) -> dict:
+    """The N-body phase's history (a list of one dict per chunk) as name -> array (numeric
+    entries only; a list entry, e.g. ``events``, becomes a 2-d array)."""
+    out = {}
+    for k in (rows[0] if rows else {}):
+        try:
+            a = np.asarray([r.get(k) for r in rows], dtype=float)
+        except (TypeError, ValueError):
+            continue
+        out[k] = a
+    return out
 
 
 def _json_default(o):
@@ -119,6 +137,11 @@ def save(path, r: Reaccumulated):
         a["stabilization_cached"] = bool(r.stabilization_cached)
         a["counters"] = json.dumps({k: float(v) for k, v in r.counters.items()})
         a["conservation"] = json.dumps(r.conservation, default=_json_default)
+        if r.target_particles is not None:
+            a["target_particles"] = int(r.target_particles)
+        g = f.create_group("history")
+        for k, v in r.history.items():
+            g.create_dataset(k, data=np.asarray(v, dtype=float))
         g = f.create_group("spheres")
         for k in _SPHERE_FIELDS:
             g.create_dataset(k, data=np.asarray(getattr(r.spheres, k)))
@@ -165,4 +188,6 @@ def load(path, key: str | None = None) -> Reaccumulated | None:
             mass_initial=float(a["mass_initial"]), sph_mass=float(a["sph_mass"]),
             handoff_time=float(a["handoff_time"]), handoff=ho, removed=removed, wall_sph=float(a["wall_sph"]),
             stabilization_cached=bool(a["stabilization_cached"]),
-            conservation=json.loads(a["conservation"]) if "conservation" in a else None)
+            conservation=json.loads(a["conservation"]) if "conservation" in a else None,
+            target_particles=int(a["target_particles"]) if "target_particles" in a else None,
+            history={k: f["history"][k][()] for k in f.get("history", {})})
