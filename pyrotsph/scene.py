@@ -644,10 +644,17 @@ def scene_from_dict(d: dict[str, Any]) -> Scene:
 
 
 def load_scene(path) -> Scene:
-    """Read and validate a scene TOML file."""
+    """Read and validate a scene TOML file (UTF-8 text, as TOML requires)."""
     with open(os.fspath(path), "rb") as f:
-        try:
-            d = tomllib.load(f)
-        except tomllib.TOMLDecodeError as e:
-            raise SceneError(f"{path}: not valid TOML: {e}") from None
+        raw = f.read()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise SceneError(f"{path}: not UTF-8 text (a TOML scene must be UTF-8): byte 0x{raw[e.start]:02x} "
+                         f"in line {line}; save the file as UTF-8") from None
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
     return scene_from_dict(d)

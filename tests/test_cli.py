@@ -70,6 +70,20 @@ def test_user_mistakes_exit_2_without_a_traceback(tmp_path, capsys, text, messag
     assert err.count("\n") == 1
 
 
+@pytest.mark.parametrize("data, where", [
+    (b'name = "caf\xe9"\n', "byte 0xe9 in line 1"),  # Latin-1
+    (b'# \xff\xfe\n[target]\ndiameter = 3e3\n', "byte 0xff in line 1"),
+    (b'[target]\ndiameter = 3e3\n\x00\x9c\n', "byte 0x9c in line 3"),
+])
+def test_a_scene_that_is_not_utf8_is_one_line(tmp_path, capsys, data, where):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(data)
+    for cmd in ("check", "run"):
+        assert main([cmd, str(path)]) == 2
+        err = capsys.readouterr().err
+        assert err == f"pyrotsph: {path}: not UTF-8 text (a TOML scene must be UTF-8): {where}; save the file as UTF-8\n"
+
+
 def test_missing_file_and_bad_out(scene_file, capsys):
     assert main(["fragment", str(scene_file.parent / "nope.toml")]) == 2
     assert "pyrotsph: " in capsys.readouterr().err
