@@ -4,8 +4,10 @@ Everything is validated here, in one place, with errors that name the field and 
 range; :mod:`pyrotsph.engine.commands` turns a validated scene into LAMMPS commands. Units are SI,
 except where a field name says otherwise (``period_h`` in hours, ``angle_deg`` in degrees).
 
+    from pyrotsph.scene import Impactor, Scene, Target, load_scene
     scene = load_scene("inputs/default.toml")
-    scene = Scene(target=Target(diameter=10e3, particles=5000, period_h=3.0), ...)
+    scene = Scene(target=Target(diameter=10e3, particles=5000, period_h=3.0),
+                  impactor=Impactor(q_ratio=0.3, speed=5000.0, angle_deg=45.0)).validate()
 """
 from __future__ import annotations
 

@@ -5,6 +5,7 @@ contacts), and :mod:`.end_state` (the N-body end state on disk, ``reaccumulated.
 Imports go down to :mod:`pyrotsph.engine` and the base, never up.
 
     from pyrotsph.phases import run_fragmentation
+    from pyrotsph.scene import load_scene
     result = run_fragmentation(load_scene("inputs/default.toml"))
 """
 from ..engine.checkpoint import _load_checkpoint, _save_checkpoint  # noqa: F401
