@@ -1,6 +1,8 @@
 """Command line: ``pyrotsph run scene.toml`` (under ``mpirun -np 2`` for 2 ranks).
 
-    pyrotsph check SCENE       validate a scene and print what it resolves to
+    pyrotsph check SCENE       the pre-flight: validate a scene and print what it resolves to
+                               (Q/Q*_D, particle counts, phase lengths, a rough cost) and warn
+                               on implausible values (--strict: exit 2; --json: as JSON)
     pyrotsph stabilize SCENE   build (or fetch from the cache) the stabilised target
     pyrotsph fragment SCENE    stabilise + the SPH fragmentation phase
     pyrotsph run SCENE         the whole experiment (fragmentation, hand-off, reaccumulation,
@@ -31,18 +33,27 @@ import sys
 
 # --- one function per command: (scene, args) -> exit code ----------------------------------
 def cmd_check(scene, args) -> int:
-    from . import physics
+    """The pre-flight (pyrotsph.preflight): the resolved scene, counts, lengths, cost, warnings."""
+    from .preflight import preflight, report
 
-    rho0 = scene.material.rho0
-    info = {"scene": scene.to_dict(), "omega_rad_s": scene.omega, "auto": getattr(scene, "auto_log", None),
-            "omega_over_critical": scene.target.omega(rho0) / physics.critical_omega(rho0)}
-    if scene.impactor is not None:
-        d = scene.impactor.resolved_diameter(scene.target, rho0)
-        info["impactor_diameter_m"] = d
-        info["Q_J_per_kg"] = physics.impact_energy(d, scene.target.diameter, scene.impactor.speed, rho0)
-        info["QstarD_J_per_kg"] = physics.q_star_d(scene.target.diameter, rho0)
-    _print(json.dumps(info, indent=1, default=str))
+    info = _preflight(scene, args, preflight)
+    _print(json.dumps(info, indent=1, default=str) if args.json else report(info))
     return 0
+
+
+def _preflight(scene, args, preflight=None):
+    """The scene's pre-flight; its warnings on stderr (``pyrotsph: warning: field: ...``), or with
+    --strict the first as the error (UsageError: exit 2)."""
+    if preflight is None:
+        from .preflight import preflight
+    info = preflight(scene)
+    w = info["warnings"]
+    if w and args.strict:
+        more = f" (and {len(w) - 1} more: pyrotsph check lists them)" if len(w) > 1 else ""
+        raise UsageError(f"{w[0]['field']}: {w[0]['message']} (--strict: warnings are errors){more}")
+    for x in w:
+        _print(f"pyrotsph: warning: {x['field']}: {x['message']}", err=True)
+    return info
 
 
 def _own_output(scene, args, command):
@@ -59,6 +70,7 @@ def _own_output(scene, args, command):
 def cmd_stabilize(scene, args) -> int:
     from .phases.stabilize import stabilized_target
 
+    _preflight(scene, args)
     _own_output(scene, args, "stabilize")
     _, info = stabilized_target(scene, workdir=os.path.expanduser(scene.output.dir), progress=not args.no_progress,
                                 resume=not args.fresh)
@@ -69,6 +81,7 @@ def cmd_stabilize(scene, args) -> int:
 def cmd_fragment(scene, args) -> int:
     from .phases.fragment import run_fragmentation
 
+    _preflight(scene, args)
     _own_output(scene, args, "fragment")
     r = run_fragmentation(scene, progress=not args.no_progress, resume=not args.fresh)
     _print(f"results {'exist' if r.already_done else 'written'}: {r.results_file}"
@@ -79,6 +92,7 @@ def cmd_fragment(scene, args) -> int:
 def cmd_run(scene, args) -> int:
     from .experiment import run_experiment
 
+    _preflight(scene, args)
     run_experiment(scene, progress=not args.no_progress, resume=not args.fresh,
                    stationary_reference=args.stationary_reference)
     return 0
@@ -92,7 +106,7 @@ def cmd_analyse(out_dir, args) -> int:
 
 
 #: command name -> (function, help); a new command adds one entry
-COMMANDS = {"check": (cmd_check, "validate a scene and print what it resolves to"),
+COMMANDS = {"check": (cmd_check, "the pre-flight: what a scene resolves to, its cost, warnings"),
             "stabilize": (cmd_stabilize, "build (or fetch from the cache) the stabilised target"),
             "fragment": (cmd_fragment, "stabilise + the SPH fragmentation phase"),
             "run": (cmd_run, "the whole experiment"),
@@ -135,6 +149,9 @@ def _parser():
                          "also another scene's results, which are otherwise refused)")
     ap.add_argument("--stationary-reference", action="store_true",
                     help="run: also run a non-rotating target and report mu_ej (Eq. 22)")
+    ap.add_argument("--strict", action="store_true",
+                    help="warnings about implausible scenes (pyrotsph check) are errors: exit 2 before anything runs")
+    ap.add_argument("--json", action="store_true", help="check: print the pre-flight as JSON")
     ap.add_argument("--debug", action="store_true", help="show Python tracebacks of errors")
     return ap
 

@@ -46,7 +46,7 @@ def scene_file(tmp_path):
 
 
 def test_check_prints_the_resolved_scene(scene_file, capsys):
-    assert main(["check", str(scene_file)]) == 0
+    assert main(["check", str(scene_file), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     w = 2 * np.pi / (3 * 3600)
     assert info["omega_rad_s"] == pytest.approx([0, 0, w], rel=1e-12)

@@ -1,0 +1,130 @@
+"""`pyrotsph check` as a pre-flight (issue 24, item 8): Q/Q*_D, the SPH particle counts of target
+and impactor (those the run builds), the lengths of the phases and a rough cost (against a real
+run's steps), and a warning for each implausible scene (an error with --strict), none for a
+plausible one."""
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from pyrotsph import physics, preflight
+from pyrotsph.cli import main
+from pyrotsph.scene import load_scene
+
+SCENE = """
+name = "pre"
+[material]
+{material}
+[target]
+diameter = {diameter}
+particles = 60
+{spin}
+[impactor]
+diameter = {impactor}
+speed = 3000.0
+gap = 0.3
+[stabilization]
+time = 2.0
+cache_dir = "{cache}"
+[numerics]
+end_time = {end_time}
+theta = 0.7
+[reaccumulation]
+end_time = {nbody}
+[output]
+dir = "{out}"
+snapshots = 1
+dump = false
+"""
+OK = dict(material="", diameter=10e3, spin="period_h = 3.0", impactor=2000.0, end_time=0.6, nbody=600.0)
+
+
+def write(tmp_path, **kw):
+    path = tmp_path / "scene.toml"
+    path.write_text(SCENE.format(**{**OK, **kw}, cache=tmp_path / "cache", out=tmp_path / "out"))
+    return path
+
+
+def test_check_reports_what_the_run_will_be(tmp_path, capsys):
+    path = write(tmp_path)
+    assert main(["check", str(path)]) == 0
+    cap = capsys.readouterr()
+    assert cap.err == ""  # a plausible scene: no warning
+    text = cap.out
+    q = physics.impact_energy(2000.0, 10e3, 3000.0, 2700.0)
+    qs = physics.q_star_d(10e3, 2700.0)
+    assert f"Q/Q*_D = {q / qs:.3g}" in text and f"Q*_D = {qs:.4g} J/kg" in text
+    info = preflight.preflight(load_scene(path))
+    assert info["Q_over_QstarD"] == pytest.approx(q / qs, rel=1e-12)
+    n = info["particles"]
+    assert f"{n['target']} SPH particles" in text and f"{n['impactor']} SPH particles" in text
+    assert info["lengths_s"] == {"stabilization": 2.0, "sph": 0.6, "nbody": 600.0, "nbody_automatic": False}
+    assert "SPH 0.6 s" in text and "N-body 600 s" in text and "cost " in text
+    # the counts and the cost against the run itself
+    assert main(["run", str(path), "--no-progress"]) == 0
+    with h5py.File(tmp_path / "out" / "fragmentation.h5", "r") as f:
+        first = f["snapshots"][sorted(f["snapshots"])[0]]
+        types = first["type"][()]
+        steps = f["diagnostics/step"][-1] - f["diagnostics/step"][0]
+    assert (n["target"], n["impactor"]) == (np.count_nonzero(types == 1), np.count_nonzero(types == 2))
+    assert 0.2 < steps / info["cost"]["sph_steps"] < 5  # the rough cost's step estimate
+    s = json.load(open(tmp_path / "out" / "summary.json"))
+    assert s["reaccumulation"]["steps"] == pytest.approx(info["cost"]["nbody_steps"], rel=0.5)
+    # --json: the same numbers
+    capsys.readouterr()
+    assert main(["check", str(path), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["particles"]["target"] == n["target"] and got["Q_over_QstarD"] == pytest.approx(q / qs, rel=1e-12)
+
+
+def test_the_automatic_nbody_length_is_five_days_for_basalt(tmp_path):
+    path = write(tmp_path).read_text().replace("end_time = 600.0\n", "")
+    (tmp_path / "auto.toml").write_text(path)
+    L = preflight.preflight(load_scene(tmp_path / "auto.toml"))["lengths_s"]
+    assert L["nbody"] == pytest.approx(5 * 86400.0, rel=1e-12) and L["nbody_automatic"] is True
+
+
+@pytest.mark.parametrize("change, field, words", [
+    ({"diameter": 1.0, "impactor": 0.2}, "target.diameter", "1 m is below 10 m"),
+    ({"impactor": 12e3}, "impactor.diameter", "is larger than the target"),
+    ({"spin": "period_h = 1.0"}, "target.period_h", "spins above the critical rate"),
+    ({"spin": "spin_fraction = 1.5"}, "target.spin_fraction", "omega / omega_crit = 1.5"),
+    ({"material": "rho0 = 1e-30", "spin": "period_h = 0.0"}, "material.rho0", "outside 100-20000 kg/m^3"),
+    ({"material": "rho0 = 5e4"}, "material.rho0", "outside 100-20000 kg/m^3"),
+    ({"end_time": 1e12}, "numerics.end_time", "beyond 1e+06 s"),
+    ({"nbody": 1e12}, "reaccumulation.end_time", "beyond 1e+06 s"),
+])
+def test_implausible_scenes_warn_and_strict_refuses(tmp_path, capsys, change, field, words):
+    path = write(tmp_path, **change)
+    assert main(["check", str(path)]) == 0
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"pyrotsph: warning: {field}: ") and words in lines[0], err
+    assert main(["check", str(path), "--strict"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"pyrotsph: {field}: ") and "--strict" in err
+    # --strict refuses a run before anything is written
+    assert main(["run", str(path), "--strict", "--no-progress"]) == 2
+    assert not (tmp_path / "out" / "fragmentation.h5").exists()
+
+
+def test_the_limits_are_the_stated_ones():
+    assert preflight.PLAUSIBLE == {"min_diameter_m": 10.0, "density_kg_m3": (100.0, 20000.0), "max_end_time_s": 1e6}
+    # at the edges: plausible
+    # (P_crit = 10.4 h at 100 kg/m^3: a 12 h spin is below the critical rate, a 10 h one above)
+    sc = load_scene_from(diameter=10.0, impactor=1.0, material="rho0 = 100.0", end_time=1e6, spin="period_h = 12.0")
+    assert [w["field"] for w in preflight.warnings_of(sc)] == []
+    assert math.isclose(preflight.preflight(sc)["omega_over_critical"],
+                        2 * math.pi / 12 / 3600 / physics.critical_omega(100.0), rel_tol=1e-12)
+    sc = load_scene_from(material="rho0 = 100.0", spin="period_h = 10.0")
+    assert [w["field"] for w in preflight.warnings_of(sc)] == ["target.period_h"]
+
+
+def load_scene_from(**kw):
+    import tempfile
+    from pathlib import Path
+
+    d = Path(tempfile.mkdtemp())
+    return load_scene(write(d, **kw))
