@@ -46,7 +46,8 @@ def _preflight(scene, args, preflight=None):
     --strict the first as the error (UsageError: exit 2)."""
     if preflight is None:
         from .preflight import preflight
-    info = preflight(scene)
+    # the other commands refuse another scene's output.dir themselves (one error, not a warning too)
+    info = preflight(scene, output_check=args.command == "check")
     w = info["warnings"]
     if w and args.strict:
         more = f" (and {len(w) - 1} more: pyrotsph check lists them)" if len(w) > 1 else ""

@@ -75,6 +75,11 @@ def test_another_scene_is_refused_and_fresh_replaces_the_results(tmp_path, capsy
         assert err.startswith(f"pyrotsph: output.dir: {out} holds the results of another scene (scene 'a'): summary.json"), err
         assert "--fresh" in err and "--out" in err
         assert listing(out) == before  # nothing written, nothing removed
+    # the pre-flight says so (a warning; an error with --strict)
+    assert main(["check", str(b)]) == 0
+    assert capsys.readouterr().err.startswith(f"pyrotsph: warning: output.dir: {out} holds the results of another")
+    assert main(["check", str(b), "--strict"]) == 2
+    capsys.readouterr()
     # the library refuses the same way (an OutputDirError is a SceneError: field first)
     with pytest.raises(outputs.OutputDirError, match="^output.dir: "):
         experiment.run_experiment(load_scene(b), progress=False)
