@@ -72,6 +72,7 @@ def test_the_scan_sees_lazy_imports():
 
 
 def test_ci_installs_without_extras_and_runs_both_contact_modes():
-    text = open(os.path.join(REPO, ".ci", "run")).read()
+    text = open(os.path.join(REPO, ".ci", "install_whole")).read()
+    assert ".ci/install_whole" in open(os.path.join(REPO, ".ci", "run")).read()
     assert re.search(r"-m venv ", text) and re.search(r"pip install (--quiet )?\.\s*$", text, re.M)
     assert "for contacts in hard granular" in text and 'contacts = "$contacts"' in text
