@@ -5,12 +5,13 @@ kg m^2/s), no LAMMPS. The usual path::
     frags = family.fragments(m, x, v, radius=r, omega=w)      # N-body spheres: one fragment each
     frags = family.fragments(m, x, v, density=rho, linking_length=l)   # SPH output: FoF bodies
     lr = family.largest_remnant(frags, total_mass=M_target + m_imp)
-    summary = family.summarize(frags, total_mass=..., target_omega=..., l_target=..., l_impactor=...)
+    summary = family.summarize(frags, total_mass=..., target_omega=..., l_target=..., l_impactor=...,
+                               particle_diameter=family.particle_diameter(D_target, N_target))
     json.dump(summary.to_dict(), f)
 
 Modules (everything below is re-exported here):
 :mod:`.fragments` (:class:`Fragments`, :func:`fragments`, :func:`friends_of_friends`),
-:mod:`.sfd` (the size-frequency distribution and its slope), :mod:`.remnant` (largest remnant,
+:mod:`.sfd` (the size-frequency distribution and its one slope fit, :func:`sfd_fit`), :mod:`.remnant` (largest remnant,
 bound mass, spin change, angular-momentum transfer), :mod:`.ejecta` (ejected mass, mu_ej,
 averages over impact angles), :mod:`.summary` (:func:`summarize`: all of it for one run); not
 re-exported: :mod:`.aggregates` (bodies as aggregates of touching spheres) and :mod:`.plots`
