@@ -74,7 +74,8 @@ class FakeRunner:
             raise RuntimeError("runner broke")
         if case.id in self.fail:
             with open(case.log_file, "a") as f:
-                f.write("[pyrotsph] stabilising\npyrotsph: numerics.end_time: deliberately wrong\n")
+                f.write("pyrotsph: warning: target.diameter: 1 m is below 10 m\n[pyrotsph] stabilising\n"
+                        "pyrotsph: numerics.end_time: deliberately wrong\n")
             return 2
         with open(case.summary_file, "w") as f:
             json.dump(_fake_summary(case), f)
@@ -317,3 +318,14 @@ def test_the_shipped_10km_matrix_loads_with_its_documented_cases():
     still = [c for c in camp.cases if c.values["target.spin_fraction"] == "still"]
     assert len(still) == 12 and all(c.scene.target.period_h == 0.0 for c in still)
     assert {c.twin for c in camp.cases} == {c.id for c in still}  # every case's twin is a still case
+
+
+def test_the_error_line_is_not_a_warning(tmp_path):
+    """A case's error is its failure, not a pre-flight warning printed when it started."""
+    from pyrotsph.studies.campaign.running import _error_line
+
+    log = tmp_path / "run.log"
+    log.write_text("pyrotsph: warning: material.rho0: 50 kg/m^3 is outside 100-20000 kg/m^3\n"
+                   "[pyrotsph] stabilising\nTraceback (most recent call last):\n  File \"x\", line 1\n"
+                   "RuntimeError: boom\n")
+    assert _error_line(str(log), 1) == "RuntimeError: boom"

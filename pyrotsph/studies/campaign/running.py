@@ -24,7 +24,7 @@ def _error_line(log_path, returncode):
     except OSError:
         lines = []
     for ln in reversed(lines):
-        if ln.startswith("pyrotsph:") or ln.startswith("ERROR"):
+        if (ln.startswith("pyrotsph:") and not ln.startswith("pyrotsph: warning:")) or ln.startswith("ERROR"):
             return ln
     for ln in reversed(lines):
         if not ln.startswith((" ", "[", "\t")) and ("Error" in ln or "Exception" in ln):
