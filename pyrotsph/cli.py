@@ -34,21 +34,24 @@ import sys
 # --- one function per command: (scene, args) -> exit code ----------------------------------
 def cmd_check(scene, args) -> int:
     """The pre-flight (pyrotsph.preflight): the resolved scene, counts, lengths, cost, warnings."""
-    from .preflight import preflight, report
+    from .preflight import report
 
-    info = _preflight(scene, args, preflight)
+    info = _preflight(scene, args)
     _print(json.dumps(info, indent=1, default=str) if args.json else report(info))
     return 0
 
 
-def _preflight(scene, args, preflight=None):
-    """The scene's pre-flight; its warnings on stderr (``pyrotsph: warning: field: ...``), or with
-    --strict the first as the error (UsageError: exit 2)."""
-    if preflight is None:
-        from .preflight import preflight
-    # the other commands refuse another scene's output.dir themselves (one error, not a warning too)
-    info = preflight(scene, output_check=args.command == "check")
-    w = info["warnings"]
+def _preflight(scene, args):
+    """check: the scene's whole pre-flight; the other commands: only its warnings (the counts
+    and the cost are not needed to run). The warnings go to stderr (``pyrotsph: warning: field:
+    ...``), or with --strict the first is the error (UsageError: exit 2)."""
+    from . import preflight as pf
+
+    if args.command == "check":
+        info = pf.preflight(scene)
+        w = info["warnings"]
+    else:  # another scene's output.dir: the command refuses it itself (one error, not a warning too)
+        info, w = None, pf.warnings_of(scene)
     if w and args.strict:
         more = f" (and {len(w) - 1} more: pyrotsph check lists them)" if len(w) > 1 else ""
         raise UsageError(f"{w[0]['field']}: {w[0]['message']} (--strict: warnings are errors){more}")

@@ -307,8 +307,8 @@ def _analyse(scene, st, out):
         d["auto"] = scene.auto_log
     fit = (d.get("sfd") or {}).get("fit") or {}
     if fit.get("slope") is not None:
-        _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} (bootstrap) from "
-             f"{fit['n_sizes']} sizes with D >= {fit['d_min']:.4g} m = {fit['multiple']:g} x the target particle size")
+        _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} from {fit['n_sizes']} "
+             f"sizes with D >= {fit['d_min']:.4g} m ({fit['multiple']:g} x the target particle size)")
     if comm.rank == 0:
         _write_outputs(out, frags, d)
     comm.Barrier()

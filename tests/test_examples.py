@@ -40,7 +40,7 @@ dump = false
 #: the modules whose docstring examples are complete programs (the package face); the phases'
 #: sketches start from an earlier phase's state (sph_state, ...) and are not run here
 DOCSTRING_MODULES = ["pyrotsph/__init__.py", "pyrotsph/experiment.py", "pyrotsph/outputs.py",
-                     "pyrotsph/scene.py", "pyrotsph/phases/__init__.py"]
+                     "pyrotsph/scene.py", "pyrotsph/preflight.py", "pyrotsph/phases/__init__.py"]
 
 
 def readme_blocks():
