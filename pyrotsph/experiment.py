@@ -90,6 +90,10 @@ def _run_one(scene: Scene, progress, resume) -> dict:
             if dumps:
                 _log(f"the dumps {', '.join(dumps)} are missing (fragmentation.h5 holds the same snapshots; "
                      "--fresh runs the SPH phase again to write them)")
+            gone = [n for n in ("fragmentation.h5", end_state.FILENAME) if not os.path.isfile(os.path.join(out, n))]
+            if gone:
+                _log(f"{', '.join(gone)} of this run {'are' if len(gone) > 1 else 'is'} missing: the summary stands, "
+                     "but only a new simulation writes them again (--fresh)")
             return outputs.Summary(old)
         state = end_state.load(os.path.join(out, end_state.FILENAME), key)
         if state is not None:

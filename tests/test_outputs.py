@@ -177,7 +177,9 @@ def test_a_rerun_writes_only_what_is_missing(tmp_path, monkeypatch, capsys):
     os.remove(out / "energy.png")
     os.remove(out / "reaccumulated.h5")
     assert main(["run", str(a), "--no-progress"]) == 0
-    assert "energy.png are missing and so is reaccumulated.h5" in capsys.readouterr().out
+    log = capsys.readouterr().out
+    assert "energy.png are missing and so is reaccumulated.h5" in log
+    assert "reaccumulated.h5 of this run is missing: the summary stands" in log
     assert not (out / "energy.png").exists()
 
 
