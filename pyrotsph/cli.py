@@ -1,16 +1,23 @@
 """Command line: ``pyrotsph run scene.toml`` (under ``mpirun -np 2`` for 2 ranks).
 
-    pyrotsph check SCENE       validate a scene and print what it resolves to
+    pyrotsph check SCENE       the pre-flight: validate a scene and print what it resolves to
+                               (Q/Q*_D, particle counts, phase lengths, a rough cost) and warn
+                               on implausible values (--strict: exit 2; --json: as JSON)
     pyrotsph stabilize SCENE   build (or fetch from the cache) the stabilised target
     pyrotsph fragment SCENE    stabilise + the SPH fragmentation phase
     pyrotsph run SCENE         the whole experiment (fragmentation, hand-off, reaccumulation,
                                analysis) — what the README's main job runs; again on the same
-                               scene: reports the existing results (or only redoes the analysis
-                               if the N-body end state, reaccumulated.h5, is there)
+                               scene: reports the existing results and writes any missing
+                               output again (or only redoes the analysis if the N-body end
+                               state, reaccumulated.h5, is there)
     pyrotsph analyse OUTDIR    redo the analysis from OUTDIR/reaccumulated.h5, no simulation
     pyrotsph campaign FILE     a matrix of runs (docs/campaigns.md; `pyrotsph campaign -h`)
     pyrotsph accuracy SCENE    run time against error: reference + variants (docs/accuracy.md;
                                `pyrotsph accuracy -h`)
+
+output.dir holds the results of one scene: stabilize, fragment and run refuse a folder that holds
+another scene's results (``pyrotsph: output.dir: ...``, exit 2) unless ``--fresh``, which removes
+the earlier outputs first.
 
 A mistake in the input prints ``pyrotsph: <what was wrong>`` and exits with 2; a LAMMPS error
 in a run prints ``pyrotsph: LAMMPS error: <message> (log: <file>)`` and exits with 1.
@@ -26,23 +33,49 @@ import sys
 
 # --- one function per command: (scene, args) -> exit code ----------------------------------
 def cmd_check(scene, args) -> int:
-    from . import physics
+    """The pre-flight (pyrotsph.preflight): the resolved scene, counts, lengths, cost, warnings."""
+    from .preflight import report
 
-    rho0 = scene.material.rho0
-    info = {"scene": scene.to_dict(), "omega_rad_s": scene.omega, "auto": getattr(scene, "auto_log", None),
-            "omega_over_critical": scene.target.omega(rho0) / physics.critical_omega(rho0)}
-    if scene.impactor is not None:
-        d = scene.impactor.resolved_diameter(scene.target, rho0)
-        info["impactor_diameter_m"] = d
-        info["Q_J_per_kg"] = physics.impact_energy(d, scene.target.diameter, scene.impactor.speed, rho0)
-        info["QstarD_J_per_kg"] = physics.q_star_d(scene.target.diameter, rho0)
-    _print(json.dumps(info, indent=1, default=str))
+    info = _preflight(scene, args)
+    _print(json.dumps(info, indent=1, default=str) if args.json else report(info))
     return 0
+
+
+def _preflight(scene, args):
+    """check: the scene's whole pre-flight; the other commands: only its warnings (the counts
+    and the cost are not needed to run). The warnings go to stderr (``pyrotsph: warning: field:
+    ...``), or with --strict the first is the error (UsageError: exit 2)."""
+    from . import preflight as pf
+
+    if args.command == "check":
+        info = pf.preflight(scene)
+        w = info["warnings"]
+    else:  # another scene's output.dir: the command refuses it itself (one error, not a warning too)
+        info, w = None, pf.warnings_of(scene)
+    if w and args.strict:
+        more = f" (and {len(w) - 1} more: pyrotsph check lists them)" if len(w) > 1 else ""
+        raise UsageError(f"{w[0]['field']}: {w[0]['message']} (--strict: warnings are errors){more}")
+    for x in w:
+        _print(f"pyrotsph: warning: {x['field']}: {x['message']}", err=True)
+    return info
+
+
+def _own_output(scene, args, command):
+    """output.dir holds one scene's results: refuse another scene's folder, or with --fresh
+    clear what the command writes (pyrotsph.outputs)."""
+    from . import outputs
+
+    if args.fresh:
+        outputs.clear(scene, command)
+    else:
+        outputs.check_owner(scene)
 
 
 def cmd_stabilize(scene, args) -> int:
     from .phases.stabilize import stabilized_target
 
+    _preflight(scene, args)
+    _own_output(scene, args, "stabilize")
     _, info = stabilized_target(scene, workdir=os.path.expanduser(scene.output.dir), progress=not args.no_progress,
                                 resume=not args.fresh)
     _print(json.dumps({k: v for k, v in info.items() if k != "history"}, default=str))
@@ -52,6 +85,8 @@ def cmd_stabilize(scene, args) -> int:
 def cmd_fragment(scene, args) -> int:
     from .phases.fragment import run_fragmentation
 
+    _preflight(scene, args)
+    _own_output(scene, args, "fragment")
     r = run_fragmentation(scene, progress=not args.no_progress, resume=not args.fresh)
     _print(f"results {'exist' if r.already_done else 'written'}: {r.results_file}"
            + (" (--fresh redoes the phase)" if r.already_done else ""))
@@ -61,6 +96,7 @@ def cmd_fragment(scene, args) -> int:
 def cmd_run(scene, args) -> int:
     from .experiment import run_experiment
 
+    _preflight(scene, args)
     run_experiment(scene, progress=not args.no_progress, resume=not args.fresh,
                    stationary_reference=args.stationary_reference)
     return 0
@@ -74,7 +110,7 @@ def cmd_analyse(out_dir, args) -> int:
 
 
 #: command name -> (function, help); a new command adds one entry
-COMMANDS = {"check": (cmd_check, "validate a scene and print what it resolves to"),
+COMMANDS = {"check": (cmd_check, "the pre-flight: what a scene resolves to, its cost, warnings"),
             "stabilize": (cmd_stabilize, "build (or fetch from the cache) the stabilised target"),
             "fragment": (cmd_fragment, "stabilise + the SPH fragmentation phase"),
             "run": (cmd_run, "the whole experiment"),
@@ -112,9 +148,14 @@ def _parser():
     ap.add_argument("scene", help="scene TOML file (analyse: the output folder of a run)")
     ap.add_argument("--out", help="override output.dir")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("--fresh", action="store_true", help="ignore checkpoints and finished results (start over)")
+    ap.add_argument("--fresh", action="store_true",
+                    help="start over: remove the outputs of an earlier run in output.dir (pyrotsph's files only; "
+                         "also another scene's results, which are otherwise refused)")
     ap.add_argument("--stationary-reference", action="store_true",
                     help="run: also run a non-rotating target and report mu_ej (Eq. 22)")
+    ap.add_argument("--strict", action="store_true",
+                    help="warnings about implausible scenes (pyrotsph check) are errors: exit 2 before anything runs")
+    ap.add_argument("--json", action="store_true", help="check: print the pre-flight as JSON")
     ap.add_argument("--debug", action="store_true", help="show Python tracebacks of errors")
     return ap
 

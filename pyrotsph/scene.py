@@ -4,8 +4,10 @@ Everything is validated here, in one place, with errors that name the field and 
 range; :mod:`pyrotsph.engine.commands` turns a validated scene into LAMMPS commands. Units are SI,
 except where a field name says otherwise (``period_h`` in hours, ``angle_deg`` in degrees).
 
+    from pyrotsph.scene import Impactor, Scene, Target, load_scene
     scene = load_scene("inputs/default.toml")
-    scene = Scene(target=Target(diameter=10e3, particles=5000, period_h=3.0), ...)
+    scene = Scene(target=Target(diameter=10e3, particles=5000, period_h=3.0),
+                  impactor=Impactor(q_ratio=0.3, speed=5000.0, angle_deg=45.0)).validate()
 """
 from __future__ import annotations
 
@@ -644,10 +646,17 @@ def scene_from_dict(d: dict[str, Any]) -> Scene:
 
 
 def load_scene(path) -> Scene:
-    """Read and validate a scene TOML file."""
+    """Read and validate a scene TOML file (UTF-8 text, as TOML requires)."""
     with open(os.fspath(path), "rb") as f:
-        try:
-            d = tomllib.load(f)
-        except tomllib.TOMLDecodeError as e:
-            raise SceneError(f"{path}: not valid TOML: {e}") from None
+        raw = f.read()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise SceneError(f"{path}: not UTF-8 text (a TOML scene must be UTF-8): byte 0x{raw[e.start]:02x} "
+                         f"in line {line}; save the file as UTF-8") from None
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
     return scene_from_dict(d)

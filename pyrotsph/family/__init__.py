@@ -5,12 +5,13 @@ kg m^2/s), no LAMMPS. The usual path::
     frags = family.fragments(m, x, v, radius=r, omega=w)      # N-body spheres: one fragment each
     frags = family.fragments(m, x, v, density=rho, linking_length=l)   # SPH output: FoF bodies
     lr = family.largest_remnant(frags, total_mass=M_target + m_imp)
-    summary = family.summarize(frags, total_mass=..., target_omega=..., l_target=..., l_impactor=...)
+    summary = family.summarize(frags, total_mass=..., target_omega=..., l_target=..., l_impactor=...,
+                               particle_diameter=family.particle_diameter(D_target, N_target))
     json.dump(summary.to_dict(), f)
 
 Modules (everything below is re-exported here):
 :mod:`.fragments` (:class:`Fragments`, :func:`fragments`, :func:`friends_of_friends`),
-:mod:`.sfd` (the size-frequency distribution and its slope), :mod:`.remnant` (largest remnant,
+:mod:`.sfd` (the size-frequency distribution and its one slope fit, :func:`sfd_fit`), :mod:`.remnant` (largest remnant,
 bound mass, spin change, angular-momentum transfer), :mod:`.ejecta` (ejected mass, mu_ej,
 averages over impact angles), :mod:`.summary` (:func:`summarize`: all of it for one run); not
 re-exported: :mod:`.aggregates` (bodies as aggregates of touching spheres) and :mod:`.plots`
@@ -25,13 +26,14 @@ an infinite period) plus a ``"units"`` entry; docs/analysis.md lists the keys.
 """
 from ._util import _jsonable
 from .fragments import Fragments, fragments, friends_of_friends
-from .sfd import SFD, sfd, sfd_slope
+from .sfd import RESOLUTION_MULTIPLE, SFD, SFDFit, particle_diameter, sfd, sfd_fit, sfd_slope
 from .remnant import (BoundMass, LargestRemnant, MomentumTransfer, SpinChange, bound_mass, largest_remnant,
                       momentum_transfer, spin_change, transfer_efficiency)
 from .ejecta import EjectedMass, angle_average, angle_weights, ejected_mass, ejected_mass_ratio
 from .summary import FamilySummary, summarize
 
-__all__ = ["Fragments", "fragments", "friends_of_friends", "SFD", "sfd", "sfd_slope",
+__all__ = ["Fragments", "fragments", "friends_of_friends", "SFD", "sfd", "SFDFit", "sfd_fit", "sfd_slope",
+           "particle_diameter", "RESOLUTION_MULTIPLE",
            "LargestRemnant", "largest_remnant", "BoundMass", "bound_mass", "SpinChange", "spin_change",
            "transfer_efficiency", "MomentumTransfer", "momentum_transfer",
            "EjectedMass", "ejected_mass", "ejected_mass_ratio", "angle_weights", "angle_average",
