@@ -261,6 +261,19 @@ Sphere FixRotSPHMerge::load(int i) const
   return s;
 }
 
+// The state of local atom i from s (the counterpart of load).
+void FixRotSPHMerge::store(int i, const Sphere &s)
+{
+  double **x = atom->x, **v = atom->v, **omega = atom->omega;
+  for (int k = 0; k < 3; k++) {
+    x[i][k] = s.x[k];
+    v[i][k] = s.v[k];
+    omega[i][k] = s.w[k];
+  }
+  atom->rmass[i] = s.m;
+  atom->radius[i] = s.r;
+}
+
 void FixRotSPHMerge::end_of_step()
 {
   grow();

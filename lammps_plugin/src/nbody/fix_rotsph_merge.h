@@ -68,6 +68,13 @@ class FixRotSPHMerge : public Fix {
   };
   std::vector<Cand> cand;
   std::vector<char> accepted;
+  // the order of events: earlier contact, then lower IDs
+  static bool earlier(const Cand &a, const Cand &b)
+  {
+    if (a.tau != b.tau) return a.tau < b.tau;
+    if (a.ta != b.ta) return a.ta < b.ta;
+    return a.tb < b.tb;
+  }
 
   // per-atom scratch (local + ghost)
   int nmax = 0;
@@ -110,6 +117,7 @@ class FixRotSPHMerge : public Fix {
   // fix_rotsph_merge.cpp: the style
   void grow();
   PyroSPH::Sphere load(int i) const;
+  void store(int i, const PyroSPH::Sphere &s);
   void bookkeeping(int any_change);
   double reach_needed(double rmax) const;
   void check_reach(bool at_setup);
@@ -120,7 +128,23 @@ class FixRotSPHMerge : public Fix {
   // merge_events.cpp: the events within a step (matching; the passes of the swept search)
   void match();
   void swept_step();
+  //   one pass: collect the events, order and match them, carry them out one after the other
+  //   (out: the spheres absorbed or repelled in this pass, by index into gs)
   bool swept_pass(int pass, std::vector<char> &out);
+  void swept_collect(int pass);
+  void swept_match(int pass);
+  bool swept_events(int pass, std::vector<char> &out);
+  bool swept_recheck(const Cand &c, const std::vector<char> &out, double &tau, int &kind) const;
+  void swept_merge(const Cand &c, int kind, double tau, std::vector<char> &out);
+  void swept_bounce(const Cand &c, double tau);
+  void swept_moved(int i, GSphere &g, const PyroSPH::Sphere &s, tagint other, double tau);
+  void swept_repel(const Cand &c, std::vector<char> &out);
+  //   the gathered spheres as Spheres, their local atoms; bounce no: fitted mergers, contacts
+  PyroSPH::Sphere gsphere(int a) const;
+  int owned(tagint t) const;
+  PyroSPH::Sphere fitted_merger(int a, int b, const PyroSPH::Sphere &A, const PyroSPH::Sphere &B) const;
+  bool merger_fits(int a, int b, const PyroSPH::Sphere &A, const PyroSPH::Sphere &B) const;
+  void forget_contacts(tagint ta, tagint tb);
   // merge_rules.cpp: the decision for a pair, and the list search's application of the events
   int classify(const PyroSPH::Sphere &A, const PyroSPH::Sphere &B, double dt, double &tau, bool &pass) const;
   void apply();
