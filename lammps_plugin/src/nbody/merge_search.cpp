@@ -108,6 +108,127 @@ void FixRotSPHMerge::gather_live()
   std::sort(gs.begin(), gs.end(), [](const GSphere &a, const GSphere &b) { return a.tag < b.tag; });
 }
 
+namespace {
+// A box around a segment of a sphere's path (+ its radius); s: the sphere (index into gs).
+struct Box {
+  double lo[3], hi[3];
+  int s;
+};
+
+// The uniform grid of the pair search: cells of size c from the low corner glo of all boxes.
+struct Grid {
+  double glo[3] = {INFINITY, INFINITY, INFINITY}, ghi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  double c = 0.0;
+  long long cell(double y, int k) const { return (long long) std::floor((y - glo[k]) / c); }
+};
+
+bool boxes_meet(const Box &a, const Box &b)
+{
+  for (int k = 0; k < 3; k++)
+    if (a.lo[k] > b.hi[k] || b.lo[k] > a.hi[k]) return false;
+  return true;
+}
+
+// The boxes of the path x + v t, t in [0, dt], of sphere s (radius r), cut into segments no longer
+// than seg; the grid's bounds grow to hold them.
+void path_boxes(const double *x, const double *v, double r, int s, double dt, double seg,
+                std::vector<Box> &box, Grid &grid)
+{
+  const double L = std::sqrt(hs::dot(v, v)) * dt;
+  const int ns = L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
+  for (int q = 0; q < ns; q++) {
+    const double t0 = dt * q / ns, t1 = dt * (q + 1) / ns;
+    Box b;
+    b.s = s;
+    for (int k = 0; k < 3; k++) {
+      const double a0 = x[k] + v[k] * t0, a1 = x[k] + v[k] * t1;
+      b.lo[k] = std::fmin(a0, a1) - r;
+      b.hi[k] = std::fmax(a0, a1) + r;
+      grid.glo[k] = std::fmin(grid.glo[k], b.lo[k]);
+      grid.ghi[k] = std::fmax(grid.ghi[k], b.hi[k]);
+    }
+    box.push_back(b);
+  }
+}
+
+// (cell key, box) of every cell each box touches, sorted by key; boxes that would cover too many
+// cells go to huge instead.
+void grid_entries(const std::vector<Box> &box, const Grid &grid, std::vector<std::pair<uint64_t, int>> &ent,
+                  std::vector<int> &huge)
+{
+  constexpr long long MAXCELLS = 4096;
+  const int nb = (int) box.size();
+  ent.reserve(4 * (size_t) nb);
+  for (int b = 0; b < nb; b++) {
+    long long lo[3], hi[3], nc = 1;
+    for (int k = 0; k < 3; k++) {
+      lo[k] = grid.cell(box[b].lo[k], k);
+      hi[k] = grid.cell(box[b].hi[k], k);
+      nc *= hi[k] - lo[k] + 1;
+    }
+    if (nc > MAXCELLS) {
+      huge.push_back(b);
+      continue;
+    }
+    for (long long ix = lo[0]; ix <= hi[0]; ix++)
+      for (long long iy = lo[1]; iy <= hi[1]; iy++)
+        for (long long iz = lo[2]; iz <= hi[2]; iz++)
+          ent.emplace_back((uint64_t) ix | ((uint64_t) iy << 21) | ((uint64_t) iz << 42), b);
+  }
+  std::sort(ent.begin(), ent.end());
+}
+
+// The pair of spheres of boxes a and b (lower index first), unless both are the same sphere's.
+void add_pair(const std::vector<Box> &box, int a, int b, std::vector<std::pair<int, int>> &out)
+{
+  const int sa = box[a].s, sb = box[b].s;
+  if (sa != sb) out.emplace_back(std::min(sa, sb), std::max(sa, sb));
+}
+
+// The meeting boxes that share a cell, each pair once (in the cell of the low corner of their
+// intersection); tested counts the pairs of boxes tested.
+void cell_pairs(const std::vector<std::pair<uint64_t, int>> &ent, const std::vector<Box> &box, const Grid &grid,
+                std::vector<std::pair<int, int>> &out, double &tested)
+{
+  const size_t ne = ent.size();
+  for (size_t e0 = 0; e0 < ne;) {
+    size_t e1 = e0;
+    while (e1 < ne && ent[e1].first == ent[e0].first) e1++;
+    const uint64_t key = ent[e0].first;
+    const long long kc[3] = {(long long) (key & 0x1FFFFF), (long long) ((key >> 21) & 0x1FFFFF),
+                             (long long) (key >> 42)};
+    for (size_t p = e0; p < e1; p++)
+      for (size_t q = p + 1; q < e1; q++) {
+        const Box &A = box[ent[p].second], &B = box[ent[q].second];
+        if (A.s == B.s) continue;
+        tested += 1.0;
+        if (!boxes_meet(A, B)) continue;
+        // report once: in the cell of the low corner of the intersection
+        bool here = true;
+        for (int k = 0; k < 3 && here; k++) here = grid.cell(std::fmax(A.lo[k], B.lo[k]), k) == kc[k];
+        if (here) add_pair(box, ent[p].second, ent[q].second, out);
+      }
+    e0 = e1;
+  }
+}
+
+// The huge boxes tested against all boxes directly (huge-huge pairs once, from the lower index).
+void huge_pairs(const std::vector<int> &huge, const std::vector<Box> &box, std::vector<std::pair<int, int>> &out,
+                double &tested)
+{
+  const int nb = (int) box.size();
+  for (size_t h = 0; h < huge.size(); h++) {
+    const int a = huge[h];
+    for (int b = 0; b < nb; b++) {
+      if (b == a || box[b].s == box[a].s) continue;
+      if (std::binary_search(huge.begin(), huge.end(), b) && b < a) continue;
+      tested += 1.0;
+      if (boxes_meet(box[a], box[b])) add_pair(box, a, b, out);
+    }
+  }
+}
+}    // namespace
+
 // Pairs whose swept volumes (a sphere moving on a straight line over the step) may meet. Each
 // path is cut into segments no longer than half a cell; a segment's box (+ radius) goes into
 // every cell of a uniform grid (cell = 4 median radii) that it touches, and boxes sharing a cell
@@ -125,100 +246,22 @@ void FixRotSPHMerge::swept_pairs()
   std::vector<double> rr(n);
   for (int j = 0; j < n; j++) rr[j] = gs[j].r;
   std::nth_element(rr.begin(), rr.begin() + n / 2, rr.end());
-  double c = 4.0 * rr[n / 2];
-  const double seg = 0.5 * c;
-  struct Box {
-    double lo[3], hi[3];
-    int s;
-  };
+  Grid grid;
+  grid.c = 4.0 * rr[n / 2];
+  const double seg = 0.5 * grid.c;
   std::vector<Box> box;
   box.reserve(n);
-  double glo[3] = {INFINITY, INFINITY, INFINITY}, ghi[3] = {-INFINITY, -INFINITY, -INFINITY};
-  for (int j = 0; j < n; j++) {
-    const GSphere &g = gs[j];
-    const double L = std::sqrt(hs::dot(g.v, g.v)) * dt;
-    const int ns = L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
-    for (int q = 0; q < ns; q++) {
-      const double t0 = dt * q / ns, t1 = dt * (q + 1) / ns;
-      Box b;
-      b.s = j;
-      for (int k = 0; k < 3; k++) {
-        const double a0 = g.x[k] + g.v[k] * t0, a1 = g.x[k] + g.v[k] * t1;
-        b.lo[k] = std::fmin(a0, a1) - g.r;
-        b.hi[k] = std::fmax(a0, a1) + g.r;
-        glo[k] = std::fmin(glo[k], b.lo[k]);
-        ghi[k] = std::fmax(ghi[k], b.hi[k]);
-      }
-      box.push_back(b);
-    }
-  }
-  const int nb = (int) box.size();
-  search_prims = nb;
-  for (int k = 0; k < 3; k++) c = std::fmax(c, (ghi[k] - glo[k]) / 1.0e6);    // keys fit in 21 bits
-  auto cell = [&](double y, int k) { return (long long) std::floor((y - glo[k]) / c); };
-  auto overlap = [&](const Box &a, const Box &b) {
-    for (int k = 0; k < 3; k++)
-      if (a.lo[k] > b.hi[k] || b.lo[k] > a.hi[k]) return false;
-    return true;
-  };
-  constexpr long long MAXCELLS = 4096;
+  for (int j = 0; j < n; j++) path_boxes(gs[j].x, gs[j].v, gs[j].r, j, dt, seg, box, grid);
+  search_prims = (int) box.size();
+  for (int k = 0; k < 3; k++)    // keys fit in 21 bits
+    grid.c = std::fmax(grid.c, (grid.ghi[k] - grid.glo[k]) / 1.0e6);
   std::vector<std::pair<uint64_t, int>> ent;
-  ent.reserve(4 * (size_t) nb);
   std::vector<int> huge;
-  for (int b = 0; b < nb; b++) {
-    long long lo[3], hi[3], nc = 1;
-    for (int k = 0; k < 3; k++) {
-      lo[k] = cell(box[b].lo[k], k);
-      hi[k] = cell(box[b].hi[k], k);
-      nc *= hi[k] - lo[k] + 1;
-    }
-    if (nc > MAXCELLS) {
-      huge.push_back(b);
-      continue;
-    }
-    for (long long ix = lo[0]; ix <= hi[0]; ix++)
-      for (long long iy = lo[1]; iy <= hi[1]; iy++)
-        for (long long iz = lo[2]; iz <= hi[2]; iz++)
-          ent.emplace_back((uint64_t) ix | ((uint64_t) iy << 21) | ((uint64_t) iz << 42), b);
-  }
-  std::sort(ent.begin(), ent.end());
-  std::vector<std::pair<int, int>> &out = gpairs;
+  grid_entries(box, grid, ent, huge);
   double tested = 0.0;
-  auto add = [&](int a, int b) {
-    const int sa = box[a].s, sb = box[b].s;
-    if (sa != sb) out.emplace_back(std::min(sa, sb), std::max(sa, sb));
-  };
-  const size_t ne = ent.size();
-  for (size_t e0 = 0; e0 < ne;) {
-    size_t e1 = e0;
-    while (e1 < ne && ent[e1].first == ent[e0].first) e1++;
-    const uint64_t key = ent[e0].first;
-    const long long kc[3] = {(long long) (key & 0x1FFFFF), (long long) ((key >> 21) & 0x1FFFFF),
-                             (long long) (key >> 42)};
-    for (size_t p = e0; p < e1; p++)
-      for (size_t q = p + 1; q < e1; q++) {
-        const Box &A = box[ent[p].second], &B = box[ent[q].second];
-        if (A.s == B.s) continue;
-        tested += 1.0;
-        if (!overlap(A, B)) continue;
-        // report once: in the cell of the low corner of the intersection
-        bool here = true;
-        for (int k = 0; k < 3 && here; k++) here = cell(std::fmax(A.lo[k], B.lo[k]), k) == kc[k];
-        if (here) add(ent[p].second, ent[q].second);
-      }
-    e0 = e1;
-  }
-  for (size_t h = 0; h < huge.size(); h++) {
-    const int a = huge[h];
-    for (int b = 0; b < nb; b++) {
-      if (b == a || box[b].s == box[a].s) continue;
-      // huge-huge pairs once (from the lower index)
-      if (std::binary_search(huge.begin(), huge.end(), b) && b < a) continue;
-      tested += 1.0;
-      if (overlap(box[a], box[b])) add(a, b);
-    }
-  }
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
+  cell_pairs(ent, box, grid, gpairs, tested);
+  huge_pairs(huge, box, gpairs, tested);
+  std::sort(gpairs.begin(), gpairs.end());
+  gpairs.erase(std::unique(gpairs.begin(), gpairs.end()), gpairs.end());
   search_pairs = tested;
 }
