@@ -148,6 +148,9 @@ class FixRotSPHMerge : public Fix {
   // merge_rules.cpp: the decision for a pair, and the list search's application of the events
   int classify(const PyroSPH::Sphere &A, const PyroSPH::Sphere &B, double dt, double &tau, bool &pass) const;
   void apply();
+  void apply_merge(const Cand &q, bigint &dm, bigint &dov, double &dmass);
+  void apply_bounce(const Cand &q, bigint &db);
+  void apply_repel(const Cand &q, bigint &dr);
 };
 
 }    // namespace LAMMPS_NS

@@ -67,95 +67,17 @@ int FixRotSPHMerge::classify(const Sphere &A, const Sphere &B, double dt, double
 void FixRotSPHMerge::apply()
 {
   const int nlocal = atom->nlocal;
-  double **x = atom->x, **v = atom->v, **omega = atom->omega, **f = atom->f, **torque = atom->torque;
-  double *rmass = atom->rmass, *radius = atom->radius;
-  int *mask = atom->mask;
-  auto store = [&](int i, const Sphere &s) {
-    for (int k = 0; k < 3; k++) {
-      x[i][k] = s.x[k];
-      v[i][k] = s.v[k];
-      omega[i][k] = s.w[k];
-    }
-    rmass[i] = s.m;
-    radius[i] = s.r;
-  };
   bigint dm = 0, dov = 0, db = 0, dr = 0, dd = 0;
   double dmass = 0.0;
   for (int c = 0; c < (int) cand.size(); c++) {
     const Cand &q = cand[c];
-    const int i = q.i, j = q.j;
     if (!accepted[c]) {
-      if (i < nlocal) dd++;
+      if (q.i < nlocal) dd++;
       continue;
     }
-    Sphere A = load(i), B = load(j);
-    if (q.kind == K_MERGE || q.kind == K_OVMERGE) {
-      const Sphere C = hs::merger(A, B);
-      if (i < nlocal) {
-        // the survivor carries the absorbed sphere's force and torque into the next half-kick
-        // plus the torque about the merger of the forces that acted on the two parts, so that
-        // the next half-kick changes the total angular momentum exactly as it would have
-        const double *fj = j < nlocal ? f[j] : ft[j];
-        const double *tj = j < nlocal ? torque[j] : ft[j] + 3;
-        double fs[6], ra[3], rb[3], ta[3], tb[3];
-        for (int k = 0; k < 3; k++) {
-          ra[k] = A.x[k] - C.x[k];
-          rb[k] = B.x[k] - C.x[k];
-        }
-        hs::cross(ra, f[i], ta);
-        hs::cross(rb, fj, tb);
-        for (int k = 0; k < 3; k++) {
-          fs[k] = f[i][k] + fj[k];
-          fs[3 + k] = torque[i][k] + tj[k] + ta[k] + tb[k];
-        }
-        store(i, C);
-        for (int k = 0; k < 3; k++) {
-          f[i][k] = fs[k];
-          torque[i][k] = fs[3 + k];
-        }
-        dm++;
-        if (q.kind == K_OVMERGE) dov++;
-        dmass += B.m;
-      }
-      if (j < nlocal) {
-        // neutralised: out of every group but 'all' and the dead group, at rest, no force
-        mask[j] = (mask[j] & group->bitmask[0]) | deadbit;
-        for (int k = 0; k < 3; k++) v[j][k] = omega[j][k] = f[j][k] = torque[j][k] = 0.0;
-      }
-    } else if (q.kind == K_BOUNCE) {
-      // drift both to the contact, bounce there, drift back with the new velocities: the
-      // positions at the end of the next step are those of the exact ballistic bounce, and
-      // momentum and angular momentum are conserved (the impulse acts on the line of centres)
-      const double tau = q.tau;
-      hs::bounce_at_contact(A, B, tau, en, et);
-      // the next half-kick uses this step's forces at the moved positions: a torque
-      // (x_old - x_new) x f keeps its change of the total angular momentum as it was
-      auto kick_torque = [&](int a, const Sphere &s) {
-        double dxo[3], t[3];
-        for (int k = 0; k < 3; k++) dxo[k] = x[a][k] - s.x[k];
-        hs::cross(dxo, f[a], t);
-        for (int k = 0; k < 3; k++) torque[a][k] += t[k];
-      };
-      if (i < nlocal) {
-        kick_torque(i, A);
-        store(i, A);
-        db++;
-      }
-      if (j < nlocal) {
-        kick_torque(j, B);
-        store(j, B);
-      }
-    } else if (q.kind == K_REPEL) {
-      double n[3] = {B.x[0] - A.x[0], B.x[1] - A.x[1], B.x[2] - A.x[2]};
-      const double d = std::sqrt(hs::dot(n, n));
-      for (int k = 0; k < 3; k++) n[k] /= d;
-      hs::repel(A, B, n, A.r + B.r - d);
-      if (i < nlocal) {
-        store(i, A);
-        dr++;
-      }
-      if (j < nlocal) store(j, B);
-    }
+    if (q.kind == K_MERGE || q.kind == K_OVMERGE) apply_merge(q, dm, dov, dmass);
+    else if (q.kind == K_BOUNCE) apply_bounce(q, db);
+    else if (q.kind == K_REPEL) apply_repel(q, dr);
   }
   step_counts[0] = (double) dm;
   step_counts[1] = (double) db;
@@ -163,4 +85,91 @@ void FixRotSPHMerge::apply()
   step_counts[3] = (double) dr;
   step_counts[4] = (double) dd;
   step_counts[5] = dmass;
+}
+
+// A merger: the survivor (i, the lower ID) takes the merged state, j is absorbed. The owner of i
+// counts it (dm, dov for an overlap, dmass the absorbed mass).
+void FixRotSPHMerge::apply_merge(const Cand &q, bigint &dm, bigint &dov, double &dmass)
+{
+  const int nlocal = atom->nlocal, i = q.i, j = q.j;
+  double **v = atom->v, **omega = atom->omega, **f = atom->f, **torque = atom->torque;
+  const Sphere A = load(i), B = load(j);
+  const Sphere C = hs::merger(A, B);
+  if (i < nlocal) {
+    // the survivor carries the absorbed sphere's force and torque into the next half-kick
+    // plus the torque about the merger of the forces that acted on the two parts, so that
+    // the next half-kick changes the total angular momentum exactly as it would have
+    const double *fj = j < nlocal ? f[j] : ft[j];
+    const double *tj = j < nlocal ? torque[j] : ft[j] + 3;
+    double fs[6], ra[3], rb[3], ta[3], tb[3];
+    for (int k = 0; k < 3; k++) {
+      ra[k] = A.x[k] - C.x[k];
+      rb[k] = B.x[k] - C.x[k];
+    }
+    hs::cross(ra, f[i], ta);
+    hs::cross(rb, fj, tb);
+    for (int k = 0; k < 3; k++) {
+      fs[k] = f[i][k] + fj[k];
+      fs[3 + k] = torque[i][k] + tj[k] + ta[k] + tb[k];
+    }
+    store(i, C);
+    for (int k = 0; k < 3; k++) {
+      f[i][k] = fs[k];
+      torque[i][k] = fs[3 + k];
+    }
+    dm++;
+    if (q.kind == K_OVMERGE) dov++;
+    dmass += B.m;
+  }
+  if (j < nlocal) {
+    // neutralised: out of every group but 'all' and the dead group, at rest, no force
+    atom->mask[j] = (atom->mask[j] & group->bitmask[0]) | deadbit;
+    for (int k = 0; k < 3; k++) v[j][k] = omega[j][k] = f[j][k] = torque[j][k] = 0.0;
+  }
+}
+
+// A bounce: drift both to the contact, bounce there, drift back with the new velocities: the
+// positions at the end of the next step are those of the exact ballistic bounce, and momentum
+// and angular momentum are conserved (the impulse acts on the line of centres). The owner of i
+// counts it (db).
+void FixRotSPHMerge::apply_bounce(const Cand &q, bigint &db)
+{
+  const int nlocal = atom->nlocal, i = q.i, j = q.j;
+  double **x = atom->x, **f = atom->f, **torque = atom->torque;
+  Sphere A = load(i), B = load(j);
+  const double tau = q.tau;
+  hs::bounce_at_contact(A, B, tau, en, et);
+  // the next half-kick uses this step's forces at the moved positions: a torque
+  // (x_old - x_new) x f keeps its change of the total angular momentum as it was
+  auto kick_torque = [&](int a, const Sphere &s) {
+    double dxo[3], t[3];
+    for (int k = 0; k < 3; k++) dxo[k] = x[a][k] - s.x[k];
+    hs::cross(dxo, f[a], t);
+    for (int k = 0; k < 3; k++) torque[a][k] += t[k];
+  };
+  if (i < nlocal) {
+    kick_torque(i, A);
+    store(i, A);
+    db++;
+  }
+  if (j < nlocal) {
+    kick_torque(j, B);
+    store(j, B);
+  }
+}
+
+// overlap repel: both pushed apart along the line of centres. The owner of i counts it (dr).
+void FixRotSPHMerge::apply_repel(const Cand &q, bigint &dr)
+{
+  const int nlocal = atom->nlocal, i = q.i, j = q.j;
+  Sphere A = load(i), B = load(j);
+  double n[3] = {B.x[0] - A.x[0], B.x[1] - A.x[1], B.x[2] - A.x[2]};
+  const double d = std::sqrt(hs::dot(n, n));
+  for (int k = 0; k < 3; k++) n[k] /= d;
+  hs::repel(A, B, n, A.r + B.r - d);
+  if (i < nlocal) {
+    store(i, A);
+    dr++;
+  }
+  if (j < nlocal) store(j, B);
 }
