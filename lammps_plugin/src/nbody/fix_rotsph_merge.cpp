@@ -44,6 +44,42 @@ using namespace FixConst;
 using PyroSPH::Sphere;
 namespace hs = PyroSPH::hs;
 
+namespace {
+// The readers of the keyword values: each takes the value after arg[i] (i moves on to it).
+struct Reader {
+  Error *error;
+  int narg;
+  char **arg;
+  const char *value(int &i, const char *key) const
+  {
+    if (i + 1 >= narg) error->all(FLERR, "fix rotsph/merge: keyword '{}' is missing its value", key);
+    return arg[++i];
+  }
+  double number(int &i, const char *key) const
+  {
+    const char *v = value(i, key);
+    if (!utils::is_double(v)) error->all(FLERR, "fix rotsph/merge: '{}' needs a number, got '{}'", key, v);
+    const double x = std::strtod(v, nullptr);
+    if (!std::isfinite(x)) error->all(FLERR, "fix rotsph/merge: '{}' must be finite, got '{}'", key, v);
+    return x;
+  }
+  int count(int &i, const char *key, const char *what) const    // an integer >= 1
+  {
+    const char *v = value(i, key);
+    if (!utils::is_integer(v) || std::atoi(v) < 1)
+      error->all(FLERR, "fix rotsph/merge: '{}' must be an integer >= 1{}, got '{}'", key, what, v);
+    return std::atoi(v);
+  }
+  double unit_interval(int &i, const char *key) const
+  {
+    const double x = number(i, key);
+    if (x < 0.0 || x > 1.0)
+      error->all(FLERR, "fix rotsph/merge: {} restitution must be in [0, 1], got {}", key, x);
+    return x;
+  }
+};
+}    // namespace
+
 FixRotSPHMerge::FixRotSPHMerge(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
   vector_flag = 1;
@@ -54,85 +90,10 @@ FixRotSPHMerge::FixRotSPHMerge(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
   next_reneighbor = -1;
   comm_forward = COMM_STATE;
 
-  auto value = [&](int &i, const char *key) -> const char * {
-    if (i + 1 >= narg) error->all(FLERR, "fix rotsph/merge: keyword '{}' is missing its value", key);
-    return arg[++i];
-  };
-  auto number = [&](int &i, const char *key) {
-    const char *v = value(i, key);
-    if (!utils::is_double(v)) error->all(FLERR, "fix rotsph/merge: '{}' needs a number, got '{}'", key, v);
-    const double x = std::strtod(v, nullptr);
-    if (!std::isfinite(x)) error->all(FLERR, "fix rotsph/merge: '{}' must be finite, got '{}'", key, v);
-    return x;
-  };
-  auto count = [&](int &i, const char *key, const char *what) {    // an integer >= 1
-    const char *v = value(i, key);
-    if (!utils::is_integer(v) || std::atoi(v) < 1)
-      error->all(FLERR, "fix rotsph/merge: '{}' must be an integer >= 1{}, got '{}'", key, what, v);
-    return std::atoi(v);
-  };
-  auto unit_interval = [&](int &i, const char *key) {
-    const double x = number(i, key);
-    if (x < 0.0 || x > 1.0)
-      error->all(FLERR, "fix rotsph/merge: {} restitution must be in [0, 1], got {}", key, x);
-    return x;
-  };
-  for (int i = 3; i < narg; i++) {
-    const std::string k = arg[i];
-    if (k == "G") {
-      G = number(i, "G");
-      if (!(G > 0.0)) error->all(FLERR, "fix rotsph/merge: G must be > 0, got {}", G);
-    } else if (k == "fv") {
-      fv = number(i, "fv");
-      if (!(fv >= 0.0)) error->all(FLERR, "fix rotsph/merge: fv (velocity merge factor) must be >= 0, got {}", fv);
-    } else if (k == "fw") {
-      fw = number(i, "fw");
-      if (!(fw >= 0.0)) error->all(FLERR, "fix rotsph/merge: fw (spin merge factor) must be >= 0, got {}", fw);
-    } else if (k == "normal") {
-      en = unit_interval(i, "normal");
-    } else if (k == "tangential") {
-      et = unit_interval(i, "tangential");
-    } else if (k == "overlap") {
-      const std::string v = value(i, "overlap");
-      if (v == "pass") overlap = PASS;
-      else if (v == "glue") overlap = GLUE;
-      else if (v == "merge") overlap = MERGE;
-      else if (v == "repel") overlap = REPEL;
-      else error->all(FLERR, "fix rotsph/merge: unknown overlap mode '{}' (pass, glue, merge, repel)", v);
-    } else if (k == "search") {
-      const std::string v = value(i, "search");
-      if (v == "list") search = LIST;
-      else if (v == "swept") search = SWEPT;
-      else error->all(FLERR, "fix rotsph/merge: unknown search '{}' (list, swept)", v);
-    } else if (k == "absorbed") {
-      // the absorbed-mass counter continues from this value (a resumed run adds to it in the
-      // same order as the uninterrupted one)
-      m_absorbed = number(i, "absorbed");
-      if (!(m_absorbed >= 0.0)) error->all(FLERR, "fix rotsph/merge: 'absorbed' must be a mass >= 0 kg, got {}", m_absorbed);
-    } else if (k == "dead") {
-      dead_name = value(i, "dead");
-    } else if (k == "rounds") {
-      maxrounds = count(i, "rounds", "");
-    } else if (k == "bounce") {
-      const std::string v = value(i, "bounce");
-      if (v == "yes") bounce = true;
-      else if (v == "no") bounce = false;
-      else error->all(FLERR, "fix rotsph/merge: 'bounce' must be yes or no, got '{}'", v);
-    } else if (k == "cascade") {
-      cascade = count(i, "cascade", " (passes per step)");
-    } else if (k == "allowed_overlap") {
-      const double a = number(i, "allowed_overlap");
-      if (!(a >= 0.0 && a < 1.0))
-        error->all(FLERR, "fix rotsph/merge: allowed_overlap (relative overlap of a contact) must be in [0, 1), got {}", a);
-      allowed2 = a * a;
-    } else if (k == "outgrow") {
-      const std::string v = value(i, "outgrow");
-      if (v == "stop") outgrow_stop = true;
-      else if (v == "warn") outgrow_stop = false;
-      else error->all(FLERR, "fix rotsph/merge: unknown outgrow action '{}' (stop, warn)", v);
-    } else
-      error->all(FLERR, "fix rotsph/merge: unknown keyword '{}' (G, fv, fw, normal, tangential, overlap, search, absorbed, dead, rounds, cascade, allowed_overlap, outgrow, bounce)", k);
-  }
+  for (int i = 3; i < narg; i++)
+    if (!rule_keyword(narg, arg, i) && !mode_keyword(narg, arg, i) && !search_keyword(narg, arg, i) &&
+        !absorbed_keyword(narg, arg, i))
+      error->all(FLERR, "fix rotsph/merge: unknown keyword '{}' (G, fv, fw, normal, tangential, overlap, search, absorbed, dead, rounds, cascade, allowed_overlap, outgrow, bounce)", arg[i]);
   if (!bounce && search != SWEPT)
     error->all(FLERR, "fix rotsph/merge: 'bounce no' needs 'search swept' (its memory of contacts must be the same on every rank)");
   if (igroup == 0)
@@ -142,6 +103,97 @@ FixRotSPHMerge::FixRotSPHMerge(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, nar
   if (idead == igroup) error->all(FLERR, "fix rotsph/merge: the dead group '{}' is the fix's own group", dead_name);
   if (idead == 0) error->all(FLERR, "fix rotsph/merge: the dead group cannot be 'all'");
   deadbit = group->bitmask[idead];
+}
+
+// The keywords of the rules of a pair (merge tests, restitution, contact); false: not one of them.
+bool FixRotSPHMerge::rule_keyword(int narg, char **arg, int &i)
+{
+  const Reader r{error, narg, arg};
+  const std::string k = arg[i];
+  if (k == "G") {
+    G = r.number(i, "G");
+    if (!(G > 0.0)) error->all(FLERR, "fix rotsph/merge: G must be > 0, got {}", G);
+  } else if (k == "fv") {
+    fv = r.number(i, "fv");
+    if (!(fv >= 0.0)) error->all(FLERR, "fix rotsph/merge: fv (velocity merge factor) must be >= 0, got {}", fv);
+  } else if (k == "fw") {
+    fw = r.number(i, "fw");
+    if (!(fw >= 0.0)) error->all(FLERR, "fix rotsph/merge: fw (spin merge factor) must be >= 0, got {}", fw);
+  } else if (k == "normal") {
+    en = r.unit_interval(i, "normal");
+  } else if (k == "tangential") {
+    et = r.unit_interval(i, "tangential");
+  } else if (k == "allowed_overlap") {
+    const double a = r.number(i, "allowed_overlap");
+    if (!(a >= 0.0 && a < 1.0))
+      error->all(FLERR, "fix rotsph/merge: allowed_overlap (relative overlap of a contact) must be in [0, 1), got {}", a);
+    allowed2 = a * a;
+  } else
+    return false;
+  return true;
+}
+
+// The keywords of the modes (overlaps, bounces, a merger that outgrows the reach); false: not one.
+bool FixRotSPHMerge::mode_keyword(int narg, char **arg, int &i)
+{
+  const Reader r{error, narg, arg};
+  const std::string k = arg[i];
+  if (k == "overlap") {
+    const std::string v = r.value(i, "overlap");
+    if (v == "pass") overlap = PASS;
+    else if (v == "glue") overlap = GLUE;
+    else if (v == "merge") overlap = MERGE;
+    else if (v == "repel") overlap = REPEL;
+    else error->all(FLERR, "fix rotsph/merge: unknown overlap mode '{}' (pass, glue, merge, repel)", v);
+  } else if (k == "bounce") {
+    const std::string v = r.value(i, "bounce");
+    if (v == "yes") bounce = true;
+    else if (v == "no") bounce = false;
+    else error->all(FLERR, "fix rotsph/merge: 'bounce' must be yes or no, got '{}'", v);
+  } else if (k == "outgrow") {
+    const std::string v = r.value(i, "outgrow");
+    if (v == "stop") outgrow_stop = true;
+    else if (v == "warn") outgrow_stop = false;
+    else error->all(FLERR, "fix rotsph/merge: unknown outgrow action '{}' (stop, warn)", v);
+  } else
+    return false;
+  return true;
+}
+
+// The keywords of the search and the events per step; false: not one of them.
+bool FixRotSPHMerge::search_keyword(int narg, char **arg, int &i)
+{
+  const Reader r{error, narg, arg};
+  const std::string k = arg[i];
+  if (k == "search") {
+    const std::string v = r.value(i, "search");
+    if (v == "list") search = LIST;
+    else if (v == "swept") search = SWEPT;
+    else error->all(FLERR, "fix rotsph/merge: unknown search '{}' (list, swept)", v);
+  } else if (k == "rounds") {
+    maxrounds = r.count(i, "rounds", "");
+  } else if (k == "cascade") {
+    cascade = r.count(i, "cascade", " (passes per step)");
+  } else
+    return false;
+  return true;
+}
+
+// The keywords of the absorbed spheres (their mass so far, their group); false: not one of them.
+bool FixRotSPHMerge::absorbed_keyword(int narg, char **arg, int &i)
+{
+  const Reader r{error, narg, arg};
+  const std::string k = arg[i];
+  if (k == "absorbed") {
+    // the absorbed-mass counter continues from this value (a resumed run adds to it in the
+    // same order as the uninterrupted one)
+    m_absorbed = r.number(i, "absorbed");
+    if (!(m_absorbed >= 0.0)) error->all(FLERR, "fix rotsph/merge: 'absorbed' must be a mass >= 0 kg, got {}", m_absorbed);
+  } else if (k == "dead") {
+    dead_name = r.value(i, "dead");
+  } else
+    return false;
+  return true;
 }
 
 FixRotSPHMerge::~FixRotSPHMerge()

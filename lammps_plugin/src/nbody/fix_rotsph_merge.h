@@ -114,7 +114,11 @@ class FixRotSPHMerge : public Fix {
   static constexpr int COMM_STATE = 15, COMM_ONE = 1;
   enum { CF_STATE, CF_MATCHED, CF_BEST };
 
-  // fix_rotsph_merge.cpp: the style
+  // fix_rotsph_merge.cpp: the style; the constructor's keywords, by group (true: taken)
+  bool rule_keyword(int narg, char **arg, int &i);
+  bool mode_keyword(int narg, char **arg, int &i);
+  bool search_keyword(int narg, char **arg, int &i);
+  bool absorbed_keyword(int narg, char **arg, int &i);
   void grow();
   PyroSPH::Sphere load(int i) const;
   void store(int i, const PyroSPH::Sphere &s);
