@@ -85,31 +85,43 @@ void FixRotSPHFlaws::init()
   }
 }
 
+// Measure the body, gather the IDs on rank 0 (in rank order), draw there in ID order, scatter
+// back into the per-atom arrays.
 void FixRotSPHFlaws::assign()
 {
   auto *pair = dynamic_cast<PairRotSPHSolid *>(force->pair);
   if (!pair) error->all(FLERR, "fix rotsph/flaws needs pair_style rotsph/solid (the Weibull k and m are pair_coeff material constants)");
   pair->state.refresh(lmp);
-  const double *rho = pair->state.rho;
-  int flag, cols;
-  int *nflaws = atom->ivector[atom->find_custom("nflaws", flag, cols)];
-  double *eps_min = atom->dvector[atom->find_custom("eps_min", flag, cols)];
-  double *eps_max = atom->dvector[atom->find_custom("eps_max", flag, cols)];
-  double *h_flaw = atom->dvector[atom->find_custom("h_flaw", flag, cols)];
+  Body b;
+  measure(*pair, b);
+  const int np = comm->nprocs;
+  std::vector<int> counts(np), displs(np);
+  const std::vector<tagint> alltags = gather_tags(b, counts, displs);
+  const double t0 = MPI_Wtime();
+  double stats[5] = {0, 0, 0, 0, 0};    // total, weakest, strongest, duplicate tag, time
+  const std::vector<double> result = draw(b, alltags, stats, t0);
+  MPI_Bcast(stats, 5, MPI_DOUBLE, 0, world);
+  if (stats[3] != 0.0)
+    error->all(FLERR, "fix rotsph/flaws: atom ID {} appears twice in group {}", (bigint) stats[3], group->names[igroup]);
+  scatter(b, result, counts, displs);
+  const double secs = MPI_Wtime() - t0;
+  report(b, stats, secs);
+}
 
-  // The group's atoms, their volume and Weibull constants (one body: one k, one m).
+// The group's atoms, their volume and Weibull constants (one body: one k, one m), checked.
+void FixRotSPHFlaws::measure(const PairRotSPHSolid &pair, Body &b)
+{
+  const double *rho = pair.state.rho;
   const int nlocal = atom->nlocal;
   const int *mask = atom->mask, *type = atom->type;
   const double *rmass = atom->rmass;
-  std::vector<tagint> tags;
-  std::vector<int> local;
   double vol = 0.0;
   double kmin = HUGE_VAL, kmax = -HUGE_VAL, mmin = HUGE_VAL, mmax = -HUGE_VAL;
   int bad_type = 0, bad_mass = 0;
   tagint bad_tag = 0;
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
-    const Material &mat = pair->material(type[i]);
+    const Material &mat = pair.material(type[i]);
     if (!mat.fracture.enabled || !(mat.young_modulus() > 0.0)) bad_type = type[i];
     if (!(rmass[i] > 0.0)) {
       bad_mass = 1;
@@ -121,8 +133,8 @@ void FixRotSPHFlaws::assign()
     kmax = std::max(kmax, mat.fracture.weibull_k);
     mmin = std::min(mmin, mat.fracture.weibull_m);
     mmax = std::max(mmax, mat.fracture.weibull_m);
-    tags.push_back(atom->tag[i]);
-    local.push_back(i);
+    b.tags.push_back(atom->tag[i]);
+    b.local.push_back(i);
   }
   int ibuf[2] = {bad_type, bad_mass}, iall[2];
   MPI_Allreduce(ibuf, iall, 2, MPI_INT, MPI_MAX, world);
@@ -137,8 +149,7 @@ void FixRotSPHFlaws::assign()
   MPI_Allreduce(dmin, amin, 2, MPI_DOUBLE, MPI_MIN, world);
   MPI_Allreduce(dmax, amax, 2, MPI_DOUBLE, MPI_MAX, world);
   MPI_Allreduce(&vol, &vall, 1, MPI_DOUBLE, MPI_SUM, world);
-  const int nmine = (int) tags.size();
-  bigint nb = nmine, ntot;
+  bigint nb = (int) b.tags.size(), ntot;
   MPI_Allreduce(&nb, &ntot, 1, MPI_LMP_BIGINT, MPI_SUM, world);
   if (ntot == 0) error->all(FLERR, "fix rotsph/flaws: group {} has no atoms", group->names[igroup]);
   // (3 values per atom are scattered with int counts)
@@ -147,56 +158,77 @@ void FixRotSPHFlaws::assign()
     error->all(FLERR, "fix rotsph/flaws: the atoms of group {} have different Weibull constants "
                       "(k {} to {}, m {} to {}); one body needs one material (one fix per body)",
                group->names[igroup], amin[0], amax[0], amin[1], amax[1]);
-  const double k = amin[0], m = amin[1];
-  const double V = volume_set > 0.0 ? volume_set : vall;
-  if (!(V > 0.0) || !std::isfinite(V))
+  b.ntot = ntot;
+  b.k = amin[0];
+  b.m = amin[1];
+  b.V = volume_set > 0.0 ? volume_set : vall;
+  if (!(b.V > 0.0) || !std::isfinite(b.V))
     error->all(FLERR, "fix rotsph/flaws: body volume of group {} is {} (needs masses and densities > 0)",
-               group->names[igroup], V);
+               group->names[igroup], b.V);
+}
 
-  // Gather the IDs on rank 0 (in rank order), draw there in ID order, scatter back.
-  const int me = comm->me, np = comm->nprocs;
-  std::vector<int> counts(np), displs(np);
+// The IDs of the body's atoms on rank 0, in rank order; counts and displs: each rank's share.
+std::vector<tagint> FixRotSPHFlaws::gather_tags(const Body &b, std::vector<int> &counts, std::vector<int> &displs)
+{
+  const int me = comm->me, np = comm->nprocs, nmine = (int) b.tags.size();
   MPI_Gather(&nmine, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, world);
   std::vector<tagint> alltags;
-  const int n = (int) ntot;
   if (me == 0) {
-    alltags.resize(n);
+    alltags.resize((int) b.ntot);
     for (int r = 0, off = 0; r < np; r++) {
       displs[r] = off;
       off += counts[r];
     }
   }
-  MPI_Gatherv(tags.data(), nmine, MPI_LMP_TAGINT, alltags.data(), counts.data(), displs.data(),
+  MPI_Gatherv(b.tags.data(), nmine, MPI_LMP_TAGINT, alltags.data(), counts.data(), displs.data(),
               MPI_LMP_TAGINT, 0, world);
+  return alltags;
+}
 
-  std::vector<double> result, mine(3 * (size_t) nmine);
-  double t0 = MPI_Wtime();
-  double stats[5] = {0, 0, 0, 0, 0};    // total, weakest, strongest, duplicate tag, time
-  if (me == 0) {
-    std::vector<int> order(n);
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](int a, int b) { return alltags[a] < alltags[b]; });
-    for (int q = 1; q < n; q++)
-      if (alltags[order[q]] == alltags[order[q - 1]]) stats[3] = (double) alltags[order[q]];
-    std::vector<uint32_t> cnt(n);
-    std::vector<uint64_t> first(n), last(n);
-    const uint64_t total = fracture::draw_flaws((uint64_t) n, seed, cnt.data(), first.data(), last.data());
-    const double weakest = fracture::weakest_strain(k, m, V);
-    result.resize(3 * (size_t) n);
-    for (int q = 0; q < n; q++) {
-      double *r = &result[3 * (size_t) order[q]];
-      r[0] = (double) cnt[q];
-      r[1] = fracture::activation_strain(first[q], weakest, m);
-      r[2] = fracture::activation_strain(last[q], weakest, m);
-    }
-    stats[0] = (double) total;
-    stats[1] = weakest;
-    stats[2] = fracture::activation_strain(total, weakest, m);
-    stats[4] = MPI_Wtime() - t0;
+// Rank 0: the flaws of the gathered atoms, drawn in the order of their IDs; per atom (in the
+// gathered order) the number of flaws and the activation strains of the first and the last.
+// stats: total, weakest, strongest, a duplicate ID (0: none), time since t0.
+std::vector<double> FixRotSPHFlaws::draw(const Body &b, const std::vector<tagint> &alltags, double *stats,
+                                         double t0) const
+{
+  std::vector<double> result;
+  if (comm->me != 0) return result;
+  const int n = (int) b.ntot;
+  const double m = b.m;
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](int p, int q) { return alltags[p] < alltags[q]; });
+  for (int q = 1; q < n; q++)
+    if (alltags[order[q]] == alltags[order[q - 1]]) stats[3] = (double) alltags[order[q]];
+  std::vector<uint32_t> cnt(n);
+  std::vector<uint64_t> first(n), last(n);
+  const uint64_t total = fracture::draw_flaws((uint64_t) n, seed, cnt.data(), first.data(), last.data());
+  const double weakest = fracture::weakest_strain(b.k, m, b.V);
+  result.resize(3 * (size_t) n);
+  for (int q = 0; q < n; q++) {
+    double *r = &result[3 * (size_t) order[q]];
+    r[0] = (double) cnt[q];
+    r[1] = fracture::activation_strain(first[q], weakest, m);
+    r[2] = fracture::activation_strain(last[q], weakest, m);
   }
-  MPI_Bcast(stats, 5, MPI_DOUBLE, 0, world);
-  if (stats[3] != 0.0)
-    error->all(FLERR, "fix rotsph/flaws: atom ID {} appears twice in group {}", (bigint) stats[3], group->names[igroup]);
+  stats[0] = (double) total;
+  stats[1] = weakest;
+  stats[2] = fracture::activation_strain(total, weakest, m);
+  stats[4] = MPI_Wtime() - t0;
+  return result;
+}
+
+// Each rank's share of the drawn flaws into its atoms' arrays (h_flaw: h now).
+void FixRotSPHFlaws::scatter(const Body &b, const std::vector<double> &result, const std::vector<int> &counts,
+                             const std::vector<int> &displs)
+{
+  int flag, cols;
+  int *nflaws = atom->ivector[atom->find_custom("nflaws", flag, cols)];
+  double *eps_min = atom->dvector[atom->find_custom("eps_min", flag, cols)];
+  double *eps_max = atom->dvector[atom->find_custom("eps_max", flag, cols)];
+  double *h_flaw = atom->dvector[atom->find_custom("h_flaw", flag, cols)];
+  const int np = comm->nprocs, nmine = (int) b.local.size();
+  std::vector<double> mine(3 * (size_t) nmine);
   std::vector<int> c3(np), d3(np);
   for (int r = 0; r < np; r++) {
     c3[r] = 3 * counts[r];
@@ -204,13 +236,19 @@ void FixRotSPHFlaws::assign()
   }
   MPI_Scatterv(result.data(), c3.data(), d3.data(), MPI_DOUBLE, mine.data(), 3 * nmine, MPI_DOUBLE, 0, world);
   for (int q = 0; q < nmine; q++) {
-    const int i = local[q];
+    const int i = b.local[q];
     nflaws[i] = (int) mine[3 * q];
     eps_min[i] = mine[3 * q + 1];
     eps_max[i] = mine[3 * q + 2];
     h_flaw[i] = atom->radius[i];
   }
-  const double secs = MPI_Wtime() - t0;
+}
+
+// The fix's output vector, and the log line.
+void FixRotSPHFlaws::report(const Body &b, const double *stats, double secs)
+{
+  const bigint ntot = b.ntot;
+  const double V = b.V, k = b.k, m = b.m;
   info[0] = stats[0];
   info[1] = (double) ntot;
   info[2] = V;
@@ -219,7 +257,7 @@ void FixRotSPHFlaws::assign()
   info[5] = k;
   info[6] = m;
   info[7] = secs;
-  if (me == 0)
+  if (comm->me == 0)
     utils::logmesg(lmp,
                    "rotsph/flaws ({}): {} particles, {} flaws (N ln N = {:.0f}), V = {:.6g} m^3, "
                    "k = {:.4g} 1/m^3, m = {:g}, eps from {:.6g} to {:.6g}, {:.3f} s\n",
