@@ -143,6 +143,32 @@ void FixRotSPHGravity::post_force(int)
 void FixRotSPHGravity::evaluate()
 {
   const double t0 = MPI_Wtime(), c0 = platform::cputime();
+  int nmine = 0;
+  const int n = gather_sources(nmine);
+  // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
+  tree.build(n, gx.data(), gm.data(), gh.data(), gtag.data());
+  const double t1 = MPI_Wtime(), c1 = platform::cputime();
+  walk(nmine);
+  const double t2 = MPI_Wtime(), c2 = platform::cputime();
+
+  sum_results(nmine, n);
+  double tl[4] = {t1 - t0, t2 - t1, c1 - c0, c2 - c1}, ta[4];
+  MPI_Allreduce(tl, ta, 4, MPI_DOUBLE, MPI_MAX, world);
+  t_build = ta[0];
+  t_walk = ta[1];
+  c_build = ta[2];
+  c_walk = ta[3];
+
+  if (!cache_name.empty()) store_cache();
+  last_step = update->ntimestep;
+  last_time = now();
+  nevals++;
+}
+
+// Every rank gets (x, m, h, ID) of all group atoms (gx, gm, gh, gtag, in rank order); returns
+// their number, nmine: this rank's.
+int FixRotSPHGravity::gather_sources(int &nmine)
+{
   const int nlocal = atom->nlocal;
   const int *mask = atom->mask;
   double **x = atom->x;
@@ -150,15 +176,14 @@ void FixRotSPHGravity::evaluate()
   const double *radius = atom->radius_flag ? atom->radius : nullptr;
   const tagint *tag = atom->tag;
 
-  int nmine = 0;
+  nmine = 0;
   for (int i = 0; i < nlocal; i++)
     if (mask[i] & groupbit) nmine++;
-  constexpr int W = 6;    // x y z m h tag per atom
-  sendbuf.resize((size_t) W * nmine);
+  sendbuf.resize((size_t) GATHER_W * nmine);
   int k = 0;
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
-    double *b = &sendbuf[(size_t) W * k++];
+    double *b = &sendbuf[(size_t) GATHER_W * k++];
     b[0] = x[i][0];
     b[1] = x[i][1];
     b[2] = x[i][2];
@@ -169,7 +194,7 @@ void FixRotSPHGravity::evaluate()
   const int nprocs = comm->nprocs;
   counts.resize(nprocs);
   displs.resize(nprocs);
-  int nw = W * nmine;
+  int nw = GATHER_W * nmine;
   MPI_Allgather(&nw, 1, MPI_INT, counts.data(), 1, MPI_INT, world);
   long long total = 0;
   for (int p = 0; p < nprocs; p++) {
@@ -177,8 +202,8 @@ void FixRotSPHGravity::evaluate()
     total += counts[p];
   }
   if (total > (long long) std::numeric_limits<int>::max())
-    error->all(FLERR, "fix rotsph/gravity: too many atoms ({}) for the gathered buffer", total / W);
-  const int n = (int) (total / W);
+    error->all(FLERR, "fix rotsph/gravity: too many atoms ({}) for the gathered buffer", total / GATHER_W);
+  const int n = (int) (total / GATHER_W);
   recvbuf.resize((size_t) total);
   MPI_Allgatherv(sendbuf.data(), nw, MPI_DOUBLE, recvbuf.data(), counts.data(), displs.data(), MPI_DOUBLE, world);
   gx.resize(3 * (size_t) n);
@@ -186,7 +211,7 @@ void FixRotSPHGravity::evaluate()
   gh.resize(n);
   gtag.resize(n);
   for (int j = 0; j < n; j++) {
-    const double *b = &recvbuf[(size_t) W * j];
+    const double *b = &recvbuf[(size_t) GATHER_W * j];
     gx[3 * j] = b[0];
     gx[3 * j + 1] = b[1];
     gx[3 * j + 2] = b[2];
@@ -194,21 +219,30 @@ void FixRotSPHGravity::evaluate()
     gh[j] = b[4];
     gtag[j] = (int64_t) b[5];
   }
-  // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
-  tree.build(n, gx.data(), gm.data(), gh.data(), gtag.data());
-  const double t1 = MPI_Wtime(), c1 = platform::cputime();
+  return n;
+}
 
-  const int first = displs[comm->me] / W;
+// The field (acc, pot; without G) at this rank's nmine sources, by the tree or directly.
+void FixRotSPHGravity::walk(int nmine)
+{
+  const int first = displs[comm->me] / GATHER_W;
   local_idx.resize(nmine);
   for (int j = 0; j < nmine; j++) local_idx[j] = first + j;
   acc.resize(3 * (size_t) nmine);
   pot.resize(nmine);
   if (direct) tree.direct_at_sources(nmine, local_idx.data(), acc.data(), pot.data());
   else tree.field_at_sources(nmine, local_idx.data(), acc.data(), pot.data());
-  const double t2 = MPI_Wtime(), c2 = platform::cputime();
+}
 
+// The accelerations times G; the total potential energy and the interactions per atom (sums
+// over the ranks; n sources in all).
+void FixRotSPHGravity::sum_results(int nmine, int n)
+{
+  const int nlocal = atom->nlocal;
+  const int *mask = atom->mask;
+  const double *rmass = atom->rmass;
   double loc[4] = {0.0, 0.0, 0.0, (double) nmine}, all[4];
-  k = 0;
+  int k = 0;
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
     loc[0] += 0.5 * G * rmass[i] * pot[k];
@@ -225,28 +259,23 @@ void FixRotSPHGravity::evaluate()
   epot = all[0];
   nodes_per = all[3] > 0 ? all[1] / all[3] : 0.0;
   pairs_per = all[3] > 0 ? all[2] / all[3] : 0.0;
-  double tl[4] = {t1 - t0, t2 - t1, c1 - c0, c2 - c1}, ta[4];
-  MPI_Allreduce(tl, ta, 4, MPI_DOUBLE, MPI_MAX, world);
-  t_build = ta[0];
-  t_walk = ta[1];
-  c_build = ta[2];
-  c_walk = ta[3];
+}
 
-  if (!cache_name.empty()) {
-    int flag, cols;
-    const int ic = atom->find_custom(cache_name.c_str(), flag, cols);
-    if (ic < 0) error->all(FLERR, "fix rotsph/gravity: its per-atom cache '{}' has gone", cache_name);
-    double **cache = atom->darray[ic];
-    k = 0;
-    for (int i = 0; i < nlocal; i++) {
-      if (!(mask[i] & groupbit)) continue;
-      for (int d = 0; d < 3; d++) cache[i][d] = acc[3 * k + d];
-      k++;
-    }
+// The accelerations into the per-atom cache (used until the next evaluation).
+void FixRotSPHGravity::store_cache()
+{
+  const int nlocal = atom->nlocal;
+  const int *mask = atom->mask;
+  int flag, cols;
+  const int ic = atom->find_custom(cache_name.c_str(), flag, cols);
+  if (ic < 0) error->all(FLERR, "fix rotsph/gravity: its per-atom cache '{}' has gone", cache_name);
+  double **cache = atom->darray[ic];
+  int k = 0;
+  for (int i = 0; i < nlocal; i++) {
+    if (!(mask[i] & groupbit)) continue;
+    for (int d = 0; d < 3; d++) cache[i][d] = acc[3 * k + d];
+    k++;
   }
-  last_step = update->ntimestep;
-  last_time = now();
-  nevals++;
 }
 
 void FixRotSPHGravity::apply()

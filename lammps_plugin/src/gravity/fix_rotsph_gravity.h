@@ -51,9 +51,15 @@ class FixRotSPHGravity : public Fix {
   std::vector<int> counts, displs, local_idx;
   std::vector<double> acc, pot;
 
+  static constexpr int GATHER_W = 6;    // gathered values per atom: x y z m h ID
+
   double now() const;
   bool due() const;
   void evaluate();
+  int gather_sources(int &nmine);
+  void walk(int nmine);
+  void sum_results(int nmine, int n);
+  void store_cache();
   void apply();
 };
 
