@@ -314,14 +314,30 @@ void FixRotSPHIntegrate::end_of_step()
 void FixRotSPHIntegrate::choose_dt()
 {
   refresh();
+  double loc[4] = {BIG, BIG, BIG, BIG};
+  tagint lim_tag = 0;
+  int lim_q = 0;
+  local_limits(loc, lim_tag, lim_q);
+  double dt = global_limit(loc, lim_tag, lim_q);
+  if (dt >= BIG) return;    // nothing constrains dt (no atoms): keep it
+  if (dtmin > 0.0 && dt < dtmin)
+    error->all(FLERR, "fix rotsph/integrate: time step {:.6g} s fell below dtmin {:.6g} s at step {} "
+                      "(cfl {:.3g}, derivatives {:.3g}, acceleration {:.3g}, divergence {:.3g}) — the run is going unstable",
+               dt, dtmin, update->ntimestep, dt_cfl, dt_deriv, dt_acc, dt_div);
+  if (tstop > 0.0) dt = land_on_tstop(dt);
+  dt_last = dt;
+  switch_dt(dt);
+}
+
+// This rank's limits of the group's atoms: loc = CFL, value-to-derivative, acceleration,
+// divergence; lim_tag and lim_q: the atom and quantity that limit the value-to-derivative step.
+void FixRotSPHIntegrate::local_limits(double *loc, tagint &lim_tag, int &lim_q)
+{
   const int nlocal = atom->nlocal;
   const int *mask = atom->mask;
   const double *h = atom->radius, *rmass = atom->rmass;
   double **f = atom->f;
   const bool strength = pair->strength_on();
-  double loc[4] = {BIG, BIG, BIG, BIG};
-  tagint lim_tag = 0;
-  int lim_q = 0;
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
     if (st.cs[i] > 0.0) loc[0] = std::fmin(loc[0], courant * h[i] / st.cs[i]);
@@ -356,6 +372,12 @@ void FixRotSPHIntegrate::choose_dt()
       }
     }
   }
+}
+
+// The limits over all ranks (kept for output, with the atom and quantity that limit the
+// value-to-derivative step); returns the step they allow, at most dtmax.
+double FixRotSPHIntegrate::global_limit(const double *loc, tagint lim_tag, int lim_q)
+{
   double all[4];
   MPI_Allreduce(loc, all, 4, MPI_DOUBLE, MPI_MIN, world);
   // which atom and quantity limit the value-to-derivative step (for diagnosing slow runs)
@@ -374,28 +396,31 @@ void FixRotSPHIntegrate::choose_dt()
   dt_div = all[3];
   double dt = std::fmin(std::fmin(all[0], all[3]), std::fmin(all[1], all[2]));
   if (dtmax > 0.0) dt = std::fmin(dt, dtmax);
-  if (dt >= BIG) return;    // nothing constrains dt (no atoms): keep it
-  if (dtmin > 0.0 && dt < dtmin)
-    error->all(FLERR, "fix rotsph/integrate: time step {:.6g} s fell below dtmin {:.6g} s at step {} "
-                      "(cfl {:.3g}, derivatives {:.3g}, acceleration {:.3g}, divergence {:.3g}) — the run is going unstable",
-               dt, dtmin, update->ntimestep, dt_cfl, dt_deriv, dt_acc, dt_div);
-  if (tstop > 0.0) {
-    // land exactly on tstop, then end the run (as fix halt does, through the timer)
-    const double now = update->atime + (update->ntimestep - update->atimestep) * update->dt;
-    const double left = tstop - now;
-    if (left <= 1e-12 * std::fmax(std::fabs(tstop), dt)) {
-      if (update->ntimestep > update->firststep) {
-        timer->force_timeout();
-        stopped = true;
-      }
-    } else if (dt >= left) {
-      dt = left;
-    } else if (dt > 0.5 * left) {
-      dt = 0.5 * left;    // two even steps rather than a long one and a sliver
+  return dt;
+}
+
+// fix_modify tstop: dt shortened to land exactly on tstop; there, the run ends (as fix halt
+// does, through the timer).
+double FixRotSPHIntegrate::land_on_tstop(double dt)
+{
+  const double now = update->atime + (update->ntimestep - update->atimestep) * update->dt;
+  const double left = tstop - now;
+  if (left <= 1e-12 * std::fmax(std::fabs(tstop), dt)) {
+    if (update->ntimestep > update->firststep) {
+      timer->force_timeout();
+      stopped = true;
     }
+  } else if (dt >= left) {
+    dt = left;
+  } else if (dt > 0.5 * left) {
+    dt = 0.5 * left;    // two even steps rather than a long one and a sliver
   }
-  dt_last = dt;
-  // switch dt the way fix dt/reset does: close the elapsed time, then tell every consumer
+  return dt;
+}
+
+// Switch dt the way fix dt/reset does: close the elapsed time, then tell every consumer.
+void FixRotSPHIntegrate::switch_dt(double dt)
+{
   update->update_time();
   update->dt = dt;
   update->dt_default = 0;

@@ -49,6 +49,10 @@ class FixRotSPHIntegrate : public Fix {
   void refresh();
   void clamp(int i);
   void choose_dt();
+  void local_limits(double *loc, tagint &lim_tag, int &lim_q);
+  double global_limit(const double *loc, tagint lim_tag, int lim_q);
+  double land_on_tstop(double dt);
+  void switch_dt(double dt);
 };
 
 }    // namespace LAMMPS_NS
