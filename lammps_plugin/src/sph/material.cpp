@@ -64,40 +64,39 @@ namespace {
   }
 }    // namespace
 
-Material parse_material(LAMMPS *lmp, int narg, char **arg)
-{
-  if (narg < 1)
-    lmp->error->all(FLERR, "rotsph material: missing material name (basalt, idealgas or linear)");
-  Material m;
-  const std::string preset = arg[0];
-  m.name = preset;
-  if (preset == "basalt") {
-    // defaults are basalt (shared/REFERENCE.md section 1)
-  } else if (preset == "idealgas") {
-    m.eos.kind = EosKind::IDEALGAS;
-    m.rho0 = 1.0;
-    m.rheology.kind = RheologyKind::NONE;
-    m.rheology.shear = 0.0;
-    m.fracture.enabled = false;
-  } else if (preset == "linear") {
-    // linear elastic solid p = c0^2 (rho - rho0), Hooke deviatoric stress, no yield, no fracture
-    m.eos.kind = EosKind::LINEAR;
-    m.rho0 = 1.0;
-    m.rheology.kind = RheologyKind::ELASTIC;
-    m.rheology.shear = 0.0;
-    m.fracture.enabled = false;
-  } else {
-    lmp->error->all(FLERR, "rotsph material: unknown material '{}' (known: basalt, idealgas, linear)",
-                    preset);
+namespace {
+  // The named preset the keywords start from.
+  Material preset_material(LAMMPS *lmp, const std::string &preset)
+  {
+    Material m;
+    m.name = preset;
+    if (preset == "basalt") {
+      // defaults are basalt (shared/REFERENCE.md section 1)
+    } else if (preset == "idealgas") {
+      m.eos.kind = EosKind::IDEALGAS;
+      m.rho0 = 1.0;
+      m.rheology.kind = RheologyKind::NONE;
+      m.rheology.shear = 0.0;
+      m.fracture.enabled = false;
+    } else if (preset == "linear") {
+      // linear elastic solid p = c0^2 (rho - rho0), Hooke deviatoric stress, no yield, no fracture
+      m.eos.kind = EosKind::LINEAR;
+      m.rho0 = 1.0;
+      m.rheology.kind = RheologyKind::ELASTIC;
+      m.rheology.shear = 0.0;
+      m.fracture.enabled = false;
+    } else {
+      lmp->error->all(FLERR, "rotsph material: unknown material '{}' (known: basalt, idealgas, linear)",
+                      preset);
+    }
+    return m;
   }
 
-  auto &t = m.eos.till;
-  for (int i = 1; i < narg; i++) {
+  // The keywords that choose a model (eos, rheology, fracture); false: not one of them.
+  bool model_keyword(LAMMPS *lmp, int narg, char **arg, int &i, Material &m)
+  {
     const std::string k = arg[i];
-    if (k == "rho0") {
-      m.rho0 = need(lmp, narg, arg, i, "rho0");
-      check_positive(lmp, "rho0", m.rho0);
-    } else if (k == "eos") {
+    if (k == "eos") {
       if (i + 1 >= narg) lmp->error->all(FLERR, "rotsph material: keyword 'eos' is missing its value");
       const std::string v = arg[++i];
       if (v == "tillotson") m.eos.kind = EosKind::TILLOTSON;
@@ -119,6 +118,19 @@ Material parse_material(LAMMPS *lmp, int narg, char **arg)
       if (v == "none") m.fracture.enabled = false;
       else if (v == "weibull") m.fracture.enabled = true;
       else lmp->error->all(FLERR, "rotsph material: unknown fracture '{}' (none, weibull)", v);
+    } else
+      return false;
+    return true;
+  }
+
+  // The constants of the equations of state (rho0, Tillotson, ideal gas, linear); false: not one.
+  bool eos_keyword(LAMMPS *lmp, int narg, char **arg, int &i, Material &m)
+  {
+    auto &t = m.eos.till;
+    const std::string k = arg[i];
+    if (k == "rho0") {
+      m.rho0 = need(lmp, narg, arg, i, "rho0");
+      check_positive(lmp, "rho0", m.rho0);
     } else if (k == "till_A") { t.A = need(lmp, narg, arg, i, "till_A"); check_positive(lmp, "till_A", t.A);
     } else if (k == "till_B") { t.B = need(lmp, narg, arg, i, "till_B"); check_nonneg(lmp, "till_B", t.B);
     } else if (k == "till_a") { t.a = need(lmp, narg, arg, i, "till_a"); check_nonneg(lmp, "till_a", t.a);
@@ -133,7 +145,16 @@ Material parse_material(LAMMPS *lmp, int narg, char **arg)
       m.eos.gas.gamma = need(lmp, narg, arg, i, "gamma");
       if (!(m.eos.gas.gamma > 1.0)) lmp->error->all(FLERR, "rotsph material: 'gamma' must be > 1, got {:g}", m.eos.gas.gamma);
     } else if (k == "c0") { m.eos.lin.c0 = need(lmp, narg, arg, i, "c0"); check_positive(lmp, "c0", m.eos.lin.c0);
-    } else if (k == "shear") { m.rheology.shear = need(lmp, narg, arg, i, "shear"); check_nonneg(lmp, "shear", m.rheology.shear);
+    } else
+      return false;
+    return true;
+  }
+
+  // The constants of strength and fracture; false: not one of them.
+  bool strength_keyword(LAMMPS *lmp, int narg, char **arg, int &i, Material &m)
+  {
+    const std::string k = arg[i];
+    if (k == "shear") { m.rheology.shear = need(lmp, narg, arg, i, "shear"); check_nonneg(lmp, "shear", m.rheology.shear);
     } else if (k == "yield") { m.rheology.yield0 = need(lmp, narg, arg, i, "yield"); check_nonneg(lmp, "yield", m.rheology.yield0);
     } else if (k == "u_melt") { m.rheology.u_melt = need(lmp, narg, arg, i, "u_melt"); check_positive(lmp, "u_melt", m.rheology.u_melt);
     } else if (k == "weibull_k") { m.fracture.weibull_k = need(lmp, narg, arg, i, "weibull_k"); check_positive(lmp, "weibull_k", m.fracture.weibull_k);
@@ -142,10 +163,22 @@ Material parse_material(LAMMPS *lmp, int narg, char **arg)
       m.fracture.cg_frac = need(lmp, narg, arg, i, "cg_frac");
       if (!(m.fracture.cg_frac > 0.0 && m.fracture.cg_frac <= 1.0))
         lmp->error->all(FLERR, "rotsph material: 'cg_frac' must be in (0, 1], got {:g}", m.fracture.cg_frac);
-    } else {
-      lmp->error->all(FLERR, "rotsph material: unknown keyword '{}'", k);
-    }
+    } else
+      return false;
+    return true;
   }
+}    // namespace
+
+Material parse_material(LAMMPS *lmp, int narg, char **arg)
+{
+  if (narg < 1)
+    lmp->error->all(FLERR, "rotsph material: missing material name (basalt, idealgas or linear)");
+  Material m = preset_material(lmp, arg[0]);
+  for (int i = 1; i < narg; i++)
+    if (!model_keyword(lmp, narg, arg, i, m) && !eos_keyword(lmp, narg, arg, i, m) &&
+        !strength_keyword(lmp, narg, arg, i, m))
+      lmp->error->all(FLERR, "rotsph material: unknown keyword '{}'", arg[i]);
+  auto &t = m.eos.till;
   if (m.eos.kind == EosKind::TILLOTSON && !(t.u_cv > t.u_iv))
     lmp->error->all(FLERR, "rotsph material: u_cv ({:g}) must exceed u_iv ({:g})", t.u_cv, t.u_iv);
   t.rho0 = m.rho0;
