@@ -86,6 +86,11 @@ class PairRotSPHSolid : public Pair {
   enum { COMM_STATE = 1, COMM_BALSARA = 2, COMM_VBAR = 3 };
 
   void allocate();
+  // settings(): the pair_style keywords, by group (true: taken)
+  bool switch_keyword(int narg, char **arg, int &i);
+  bool viscosity_keyword(int narg, char **arg, int &i);
+  bool scheme_keyword(int narg, char **arg, int &i);
+  bool numerics_keyword(int narg, char **arg, int &i);
   void grow_scratch();
   void pointwise(int nall);
   template <int CORR, int BODY> void loop_gradient();
