@@ -3,7 +3,8 @@
 // search swept: the step's events in passes (swept_step, swept_pass), pass 0 the same matching,
 // later passes an event queue in the order of the contact times (OpenSPH's
 // HardSphereSolver::collide), each event tested again and carried out on the gathered copy and
-// on the atoms this rank owns. See fix_rotsph_merge.cpp and docs/fix_rotsph_merge.md.
+// on the atoms this rank owns. A pass: swept_collect (the events), swept_match (which to carry
+// out), swept_events (in order: swept_recheck, then swept_merge, swept_bounce or swept_repel). See fix_rotsph_merge.cpp and docs/fix_rotsph_merge.md.
 #include "fix_rotsph_merge.h"
 
 #include "atom.h"
@@ -247,7 +248,7 @@ void FixRotSPHMerge::swept_merge(const Cand &c, int kind, double tau, std::vecto
   n_merge++;
   if (kind == K_OVMERGE) n_ovmerge++;
   m_absorbed += B.m;
-  // the survivor carries both forces, and their torque about the merger (see apply())
+  // the survivor carries both forces, and their torque about the merger (see apply_merge())
   double ra[3], rb[3], ta[3], tb[3];
   for (int k = 0; k < 3; k++) {
     ra[k] = A.x[k] - C.x[k];

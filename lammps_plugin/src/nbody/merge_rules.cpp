@@ -1,8 +1,8 @@
 // pyrotsph: fix rotsph/merge — the rules: what a pair does in the next step (classify: merge,
 // bounce, pass, overlap merge or repel; the physics is in hard_sphere.h), and the application of
-// the accepted events of the list search (apply: merger, bounce at the contact, repel; each rank
-// writes only its own atoms). The swept search applies its events in swept_pass
-// (merge_events.cpp). See fix_rotsph_merge.cpp and docs/fix_rotsph_merge.md.
+// the accepted events of the list search (apply: apply_merge, apply_bounce at the contact,
+// apply_repel; each rank writes only its own atoms). The swept search applies its events in
+// swept_events (merge_events.cpp). See fix_rotsph_merge.cpp and docs/fix_rotsph_merge.md.
 #include "fix_rotsph_merge.h"
 
 #include "atom.h"
