@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .sph_run import _comm, _from_state, _log
+from .sph_run import SPHRun, _comm, _from_state, _log
 
 
 @dataclasses.dataclass
@@ -28,6 +28,28 @@ class Checkpoint:
 
     def particles(self):
         return _from_state(self.state, keep_ids=True)
+
+
+def continue_from(scene, ck: Checkpoint, *, phase: str, workdir: str, box_half: float) -> SPHRun:
+    """The SPH run that continues from a saved state (a checkpoint read back, or the running
+    phase's own state at a restart point). A resumed run and the running one take this one path
+    after every chunk (docs/output.md, "Checkpoints and resumes"), so both continue from the same
+    LAMMPS state: the same box, the same atoms on each rank in the same order, hence the same
+    neighbour sums to the last bit, on any number of ranks. ck.info may carry the phase's
+    neighbour skin ("skin") and the first total energy of the energy warning ("energy0",
+    "energy_warned")."""
+    info = json.loads(json.dumps(ck.info, default=_jsonable))  # as a checkpoint file gives it back
+    restore = {"d_D13": ck.state["D13"]} if "D13" in ck.state else None
+    run = SPHRun(scene, ck.particles(), phase=phase, workdir=workdir, box_half=box_half, time=ck.time,
+                 step=ck.step, restore=restore, skin=info.get("skin"), log_append=True)
+    run._e0, run._warned = info.get("energy0"), bool(info.get("energy_warned", False))
+    run.escaped = list(ck.escaped)
+    return run
+
+
+def run_info(run: SPHRun) -> dict:
+    """What :func:`continue_from` takes over from a run besides its particles (checkpoint info)."""
+    return {"skin": run.skin, "energy0": run._e0, "energy_warned": run._warned}
 
 
 def quarantine(path: str, why: str) -> str | None:

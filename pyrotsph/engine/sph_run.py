@@ -11,7 +11,7 @@ import numpy as np
 from .. import budgets
 from . import commands
 from ..frames import to_inertial
-from .lmp import integer, num
+from .lmp import integer, num, path_arg
 from ..particles import Particles, write_data
 from ..scene import Scene
 from .sph_setup import gather
@@ -51,27 +51,35 @@ class SPHRun:
     """One SPH phase in a LAMMPS instance (target type 1, impactor type 2)."""
 
     def __init__(self, scene: Scene, p: Particles, *, phase: str, workdir: str, box_half: float,
-                 time: float = 0.0, step: int = 0, restore: dict | None = None):
+                 time: float = 0.0, step: int = 0, restore: dict | None = None, skin: float | None = None,
+                 log_append: bool = False):
         """box_half [m]: the box is at least [-box_half, box_half]^3 and always holds every
         particle (with a margin), so a run restarted from any saved state reads its data file.
         time [s], step: where a resumed run continues (the diagnostics' series goes on).
         restore: {LAMMPS per-atom name: values in p's order} set after the set-up (state that a
-        data file does not carry, e.g. d_D13 of a checkpoint)."""
+        data file does not carry, e.g. d_D13 of a checkpoint). skin [m]: the neighbour skin
+        (default 0.3 max h; a continued run keeps the phase's). log_append: continue the LAMMPS
+        log of the phase rather than start it anew."""
         from .lmp import new_lammps
 
         self.scene, self.phase = scene, phase
         self.comm = _comm()
         os.makedirs(workdir, exist_ok=True) if self.comm.rank == 0 else None
         self.comm.Barrier()
+        self.workdir = workdir
         self.datafile = os.path.join(workdir, f"{phase}.data")
         self.logfile = os.path.join(workdir, f"{phase}.log")
         if self.comm.rank == 0:
             write_data(self.datafile, p, *_box(p, box_half), ntypes=2)
         self.comm.Barrier()
-        self.lmp = _Checked(new_lammps(log=self.logfile if self.comm.rank == 0 else None), self.logfile)
+        fresh_log = self.comm.rank == 0 and not log_append
+        self.lmp = _Checked(new_lammps(log=self.logfile if fresh_log else None), self.logfile)
+        if log_append:
+            self.lmp.command(f"log {path_arg(self.logfile, 'log')} append")
         fracture = phase == "fragmentation"
         restored = p.flaws is not None
-        cmds = commands.setup(self.datafile, skin=0.3 * float(np.max(p.h)), flaws=restored)
+        self.skin = 0.3 * float(np.max(p.h)) if skin is None else float(skin)
+        cmds = commands.setup(self.datafile, skin=self.skin, flaws=restored)
         cmds += [commands.pair_style(scene, fracture=fracture), commands.material(scene)]
         cmds += commands.gravity(scene) + commands.frame(scene)
         if phase == "stabilization":

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from .. import physics
-from ..engine.checkpoint import load_checkpoint, quarantine, save_checkpoint
+from ..engine.checkpoint import Checkpoint, continue_from, load_checkpoint, quarantine, run_info, save_checkpoint
 from ..frames import to_corotating, to_inertial
 from ..engine.lmp import path_arg
 from ..engine.sph_output import ResultsFile
@@ -174,10 +174,17 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     if start is not None and start.finished:
         return _already_done(scene, start, results, t_wall0)
     tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
-    p, t0, step0, snap_next, escaped = _initial_state(scene, tgt, start)
     _log(physics_summary(scene, "fragmentation"))
     R = 0.5 * scene.target.diameter
-    run = _sph_run(scene, p, out, R, t0, step0, start, escaped)
+    if start is None:  # the target and the impactor at t = 0
+        parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
+        run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=3.0 * R)
+        t0, snap_next = 0.0, 0
+        run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
+        st = run.state()
+    else:
+        _log(f"resuming from the checkpoint at t = {start.time:.4g} s (step {start.step})")
+        run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
     res = _open_results(scene, results, start, t0, comm)
     T = scene.numerics.end_time
     ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
@@ -185,13 +192,11 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
                 snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
-    run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
-    st = run.state()
     while True:
         st, done = _chunk(ph, st)
         if done:
             break
-        _maybe_checkpoint(ph, st)
+        _restart_point(ph, st)
     return _finish(ph, st, results)
 
 
@@ -217,24 +222,10 @@ def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
                                wall_time=time.perf_counter() - t_wall0, already_done=True)
 
 
-def _initial_state(scene: Scene, tgt: Particles, start):
-    """(particles, time [s], step, next snapshot, escaped) to start from: the checkpoint's, or
-    the target and the impactor at t = 0."""
-    if start is not None:
-        p, t0, step0, snap_next, escaped = start.particles(), start.time, start.step, start.snap_next, start.escaped
-        _log(f"resuming from the checkpoint at t = {t0:.4g} s (step {step0})")
-        return p, t0, step0, snap_next, escaped
-    parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
-    return Particles.concat(parts), 0.0, 0, 0, []
-
-
-def _sph_run(scene: Scene, p: Particles, out, R, t0, step0, start, escaped) -> SPHRun:
-    """The SPH run of the phase (box of 3 target radii; the checkpoint's exact damage restored)."""
-    restore = {"d_D13": start.state["D13"]} if start is not None and "D13" in start.state else None
-    run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=3.0 * R, time=t0, step=step0,
-                 restore=restore)
-    run.escaped = escaped
-    return run
+def _continued(scene: Scene, ck: Checkpoint, out) -> SPHRun:
+    """The SPH run that continues from a saved state (box of 3 target radii, D^(1/3), the skin):
+    a resumed run and, at every restart point, the running one (:func:`_restart_point`)."""
+    return continue_from(scene, ck, phase="fragmentation", workdir=out, box_half=1.5 * scene.target.diameter)
 
 
 def _open_results(scene: Scene, results, start, t0, comm):
@@ -294,25 +285,44 @@ def _snapshot(ph: _Phase, st: dict):
         ph.snap_next += 1
 
 
-def _maybe_checkpoint(ph: _Phase, st: dict):
+def _restart_point(ph: _Phase, st: dict):
+    """After every chunk: the state as a checkpoint holds it, written if output.checkpoint_every
+    wall seconds have passed; then the run continues from that state through the path a resumed
+    run takes (a new LAMMPS instance from a data file of the saved state, :func:`_continued`).
+    So a run resumed from any checkpoint continues exactly as the uninterrupted run did, and the
+    trajectory does not depend on when the checkpoints were written (docs/output.md)."""
+    ck = _saved_state(ph, st)
     # rank 0's clock decides for all: the checkpoint gathers (a collective), and the ranks'
     # clocks differ, so a per-rank decision deadlocks 2-rank runs with short intervals
     if ph.comm.bcast(time.perf_counter() - ph.t_ckpt > ph.scene.output.checkpoint_every, root=0):
-        _checkpoint(ph, st)
+        _write_checkpoint(ph, ck)
         ph.t_ckpt = time.perf_counter()
+    ph.run.close()
+    ph.run = _continued(ph.scene, ck, ph.out)
 
 
-def _checkpoint(ph: _Phase, st: dict, finished=False):
-    """Write the diagnostics so far, then the checkpoint (in the run's own frame, as it restarts)."""
+def _saved_state(ph: _Phase, st: dict, finished=False) -> Checkpoint:
+    """What a checkpoint holds: the state in the run's own frame (as it restarts), D^(1/3), the
+    time, step, next snapshot, the removed particles and what the run continues with."""
     run = ph.run
-    if ph.comm.rank == 0:  # every row up to the checkpoint is on disk before it
-        ph.res.add_diagnostics(ph.rows)
-    ph.rows = []
     raw = dict(run.state(inertial=False) if ph.scene.target.frame == "corotating" else st)
     if run.lmp.numpy.extract_atom("d_D13") is not None:  # exact damage (D = D13^3 is not invertible)
         raw["D13"] = gather(run.lmp, "d_D13")
-    save_checkpoint(ph.ckpt, ph.key, raw, time=run.time, step=run.step, snap_next=ph.snap_next,
-                    escaped=run.escaped, finished=finished, info={"stabilization": ph.stab_info})
+    return Checkpoint(state=raw, time=run.time, step=run.step, snap_next=ph.snap_next, escaped=list(run.escaped),
+                      finished=finished, info={"stabilization": ph.stab_info, **run_info(run)})
+
+
+def _write_checkpoint(ph: _Phase, ck: Checkpoint):
+    """The diagnostics so far, then the checkpoint."""
+    if ph.comm.rank == 0:  # every row up to the checkpoint is on disk before it
+        ph.res.add_diagnostics(ph.rows)
+    ph.rows = []
+    save_checkpoint(ph.ckpt, ph.key, ck.state, time=ck.time, step=ck.step, snap_next=ck.snap_next,
+                    escaped=ck.escaped, finished=ck.finished, info=ck.info)
+
+
+def _checkpoint(ph: _Phase, st: dict, finished=False):
+    _write_checkpoint(ph, _saved_state(ph, st, finished))
 
 
 def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:

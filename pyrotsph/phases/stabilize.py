@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from .. import physics
-from ..engine.checkpoint import _digest, load_checkpoint, read_collectively, save_checkpoint
+from ..engine.checkpoint import Checkpoint, _digest, continue_from, load_checkpoint, read_collectively, run_info, save_checkpoint
 from ..particles import Particles, sphere
 from ..scene import Scene
 from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _from_state, _log, _progress, physics_summary
@@ -89,15 +89,16 @@ def stabilized_target(scene: Scene, *, workdir: str, progress=True, resume=True)
     start = load_checkpoint(ckpt, key) if resume else None
     if start is not None and start.finished:
         return _from_finished_checkpoint(start, ckpt)
-    if start is not None:
-        p, t0, step0, history = start.particles(), start.time, start.step, [tuple(h) for h in start.info["history"]]
-        _log(f"stabilisation: resuming from the checkpoint at t = {t0:.4g} s")
-    else:
-        p, t0, step0, history = target_particles(scene), 0.0, 0, []
     _log(physics_summary(scene, "stabilization"))
-    R = 0.5 * scene.target.diameter
-    run = SPHRun(scene, p, phase="stabilization", workdir=workdir, box_half=2.0 * R, time=t0, step=step0)
-    t, measure = _damp(scene, run, t0, history, ckpt, key, progress)
+    if start is not None:
+        t0, history = start.time, [tuple(h) for h in start.info["history"]]
+        _log(f"stabilisation: resuming from the checkpoint at t = {t0:.4g} s")
+        run = _continued(scene, start, workdir)
+    else:
+        t0, history = 0.0, []
+        run = SPHRun(scene, target_particles(scene), phase="stabilization", workdir=workdir,
+                     box_half=scene.target.diameter)
+    run, t, measure = _damp(scene, run, t0, history, ckpt, key, progress)
     st = run.state(inertial=False)
     run.close()
     st["D"][:] = 0.0
@@ -118,10 +119,17 @@ def _from_finished_checkpoint(start, ckpt) -> tuple[Particles, dict]:
                                       "N": int(len(start.state["mass"]))}
 
 
-def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> tuple[float, float]:
+def _continued(scene: Scene, ck: Checkpoint, workdir) -> SPHRun:
+    """The stabilisation run that continues from a saved state (box of 2 target radii): a resumed
+    run and, after every chunk, the running one (see fragment._restart_point)."""
+    return continue_from(scene, ck, phase="stabilization", workdir=workdir, box_half=scene.target.diameter)
+
+
+def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> tuple[SPHRun, float, float]:
     """Chunks until stabilization.time, or from half of it on until the rms deviation from the
     rigid rotation / v_ref is below the tolerance; appends (t, measure) to ``history``, writes
-    checkpoints. Returns (t [s], measure)."""
+    checkpoints. After every chunk the run continues from its saved state through the path of a
+    resumed run (a resume is exact). Returns (the run, t [s], measure)."""
     comm = _comm()
     R = 0.5 * scene.target.diameter
     w = float(np.linalg.norm(scene.omega))
@@ -142,12 +150,15 @@ def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> 
         t_prev = t
         if t >= T * (1 - 1e-12) or (t >= 0.5 * T and measure < scene.stabilization.tolerance):
             break
+        ck = Checkpoint(state=run.state(inertial=False), time=t, step=run.step, snap_next=0, escaped=[],
+                        finished=False, info={"history": history, **run_info(run)})
         if comm.bcast(time.perf_counter() - t_ckpt > scene.output.checkpoint_every, root=0):  # collective
-            save_checkpoint(ckpt, key, run.state(inertial=False), time=t, step=run.step,
-                            info={"history": history})
+            save_checkpoint(ckpt, key, ck.state, time=ck.time, step=ck.step, info=ck.info)
             t_ckpt = time.perf_counter()
+        run.close()
+        run = _continued(scene, ck, run.workdir)
     bar.close()
-    return t, measure
+    return run, t, measure
 
 
 def _keep(scene: Scene, path, ckpt, key, st: dict, info: dict):
