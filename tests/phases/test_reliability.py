@@ -170,7 +170,7 @@ def test_unreadable_cache_is_moved_aside(tmp_path, capsys):
 @pytest.mark.parametrize("phase", ["stabilize", "fragment"])
 def test_kill_9_and_rerun_gives_the_uninterrupted_result(tmp_path, phase):
     """kill -9 of `mpirun -np 2 pyrotsph PHASE` at a random moment, then the same command again:
-    the result equals an uninterrupted run's (tests/scripts/kill_resume.py, which states the tolerance)."""
+    the result equals an uninterrupted run's bit for bit (tests/scripts/kill_resume.py)."""
     import subprocess
 
     res = subprocess.run([sys.executable, os.path.join(HERE, "kill_resume.py"), phase, str(tmp_path)],

@@ -4,10 +4,11 @@
 2. the same command in TMPDIR/kill, killed with SIGKILL (mpirun and both ranks) at a random
    moment after its first checkpoint and before its end;
 3. the same command again in TMPDIR/kill: it must resume from the checkpoint;
-4. the results of 1 and 3 compared: bit for bit. On 1 rank a resume is bit-identical; on 2
-   ranks LAMMPS's order of the local atoms after migrations (it sets the order of the neighbour
-   sums) differs from the ID order of the re-read data file, so sums differ in the last bit:
-   every array must then agree to TOL relative to its largest value (exit 0), else exit 1.
+4. the results of 1 and 3 compared: bit for bit (exit 0), else exit 1 with the arrays that
+   differ. Every chunk of an SPH phase continues from its saved state through the path of a
+   resumed run (docs/output.md), so a resume is bit-identical on 2 ranks too. (Before issue 26
+   each rank kept its atoms in the order of their migrations, which a re-read data file does not
+   reproduce: fragmentation <= 3e-13, stabilisation <= 3.4e-9 of each array's largest value.)
 
 Checkpoints every 0.2 s (stabilisation) or 0.1 s (fragmentation) of wall time; the scene is small (400 particles).
 """
@@ -24,7 +25,6 @@ import numpy as np
 PHASE, TMP = sys.argv[1], os.path.abspath(sys.argv[2])
 SEED = int(sys.argv[3]) if len(sys.argv) > 3 else random.randrange(10**6)
 BIN = os.path.dirname(sys.executable)
-TOL = 1e-8  # measured: <= 3e-13 (fragmentation, 1.2 s), <= 3.4e-9 (stabilisation, 40 s)
 
 SCENE = {
     "stabilize": """
@@ -166,8 +166,5 @@ for k in a:
 if not worst:
     print(f"{PHASE}: the resumed result is bit-identical to the uninterrupted run's ({len(a)} arrays)")
     sys.exit(0)
-print(f"{PHASE}: not bit-identical; max |a - b| / max |a|: " + ", ".join(f"{k} {v:.2e}" for k, v in sorted(worst.items())))
-bad = {k: v for k, v in worst.items() if not v <= TOL}
-if bad:
-    sys.exit(f"{PHASE}: beyond the tolerance {TOL:g}: {bad}")
-print(f"{PHASE}: equal to round-off (every array within {TOL:g} of its largest value)")
+sys.exit(f"{PHASE}: not bit-identical; max |a - b| / max |a|: "
+         + ", ".join(f"{k} {v:.2e}" for k, v in sorted(worst.items())))
