@@ -121,13 +121,20 @@ def write_data(path, p: Particles, box_lo, box_hi, ntypes=None, title="pyrotsph 
         for k, ax in enumerate("xyz"):
             f.write(f"{float(box_lo[k])!r} {float(box_hi[k])!r} {ax}lo {ax}hi\n")
         f.write("\nAtoms # sphere\n\n")
-        np.savetxt(f, np.column_stack([ids, p.type, 2.0 * p.h, dens, p.x]),
-                   fmt=["%d", "%d"] + ["%.17g"] * 5)
+        _rows(f, [ids, p.type, 2.0 * p.h, dens, p.x], ["%d", "%d"] + ["%.17g"] * 5)
         f.write("\nVelocities\n\n")
-        np.savetxt(f, np.column_stack([ids, p.v, np.zeros((n, 3))]), fmt=["%d"] + ["%.17g"] * 6)
+        _rows(f, [ids, p.v, np.zeros((n, 3))], ["%d"] + ["%.17g"] * 6)
         f.write(f"\n{STATE_SECTION}\n\n")
-        np.savetxt(f, np.column_stack([ids, p.rho, p.e, p.S, p.D]), fmt=["%d"] + ["%.17g"] * 9)
+        _rows(f, [ids, p.rho, p.e, p.S, p.D], ["%d"] + ["%.17g"] * 9)
         if p.flaws is not None:
             f.write(f"\n{FLAWS_SECTION}\n\n")
-            np.savetxt(f, np.column_stack([ids, p.flaws["nflaws"], p.flaws["eps_min"], p.flaws["eps_max"],
-                                           p.flaws["h_flaw"]]), fmt=["%d", "%d", "%.17g", "%.17g", "%.17g"])
+            _rows(f, [ids, p.flaws["nflaws"], p.flaws["eps_min"], p.flaws["eps_max"], p.flaws["h_flaw"]],
+                  ["%d", "%d", "%.17g", "%.17g", "%.17g"])
+
+
+def _rows(f, cols, fmt):
+    """The columns as text lines, what np.savetxt(f, np.column_stack(cols), fmt=fmt) writes, in one
+    formatting call (2-3 times faster: the SPH phases write a data file after every chunk)."""
+    a = np.column_stack(cols)
+    if len(a):
+        f.write((" ".join(fmt) + "\n") * len(a) % tuple(a.ravel().tolist()))
