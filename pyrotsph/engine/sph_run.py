@@ -125,9 +125,10 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
-        # always a full set-up (neighbour lists built anew): a run resumed from a checkpoint at
-        # a chunk boundary then sums its neighbours in the same order as an uninterrupted run
-        # (bit-identical resumes); the cost is one neighbour build per chunk
+        # always a full set-up (neighbour lists built anew); the phases also continue from their
+        # saved state after every chunk (checkpoint.continue_from), so a run resumed at a chunk
+        # boundary sums its neighbours in the same order as an uninterrupted run, on any number
+        # of ranks (bit-identical resumes); the cost is one neighbour build per chunk
         self.lmp.command(f"run {integer(steps)} pre yes post no")
         self.need_setup = False
 
