@@ -361,8 +361,14 @@ def target(args):
 
 # --- tables ---------------------------------------------------------------------------------------
 
+def _short(version):
+    """'OpenSPH 0.4.1-6-gf3033faf (...)' -> 'OpenSPH f3033faf'; a git commit stays as it is."""
+    return "OpenSPH " + version.split()[1].split("-g")[-1] if version.startswith("OpenSPH") else version
+
+
 def table(args):
-    rows = read_rows("sph.jsonl")
+    keep = set(args.scenes.split(",")) if args.scenes else None
+    rows = [r for r in read_rows("sph.jsonl") if keep is None or r["scene"] in keep]
     print("| scene | code | label | N | t [s] | M(>0.5) | M(>1) | M(>2) | M(>5 v_esc) | median |v| [m/s] | KE/E_imp | "
           "expanding | D=1 | crater depth/R | version |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -371,8 +377,8 @@ def table(args):
         print(f"| {r['scene']} | {r['code']} | {r['label']} | {o['particles']} | {o['time']:.3g} | "
               f"{o['mass_above_0.5vesc']:.3f} | {o['mass_above_1vesc']:.3f} | {o['mass_above_2vesc']:.3f} | "
               f"{o['mass_above_5vesc']:.3f} | {o['median_speed']:.2f} | {o['ke_fraction']:.3f} | "
-              f"{o['expanding_fraction']:.2f} | {o['damaged_fraction']:.2f} | {o['crater_depth_R']:.3f} | {r['version']} |")
-    nb = read_rows("nbody.jsonl")
+              f"{o['expanding_fraction']:.2f} | {o['damaged_fraction']:.2f} | {o['crater_depth_R']:.3f} | {_short(r['version'])} |")
+    nb = [r for r in read_rows("nbody.jsonl") if keep is None or r["scene"] in keep]
     if nb:
         print()
         print("| scene | SPH | N-body | days | M_LR/M | M_ej [kg] | LR P [h] | bodies | wall [s] | version |")
@@ -383,7 +389,7 @@ def table(args):
             period = lr["spin_period_h"] if lr["spin_period_h"] is not None else float("inf")
             print(f"| {r['scene']} | {r['sph']} | {r['nbody']} | {r['days']:g} | {lr['M_LR/M_tot']:.4f} | "
                   f"{f['M_ej_kg']:.3g} | {period:.3g} | {f['bodies']} | "
-                  f"{r['wall_s']:.0f} | {r['version']} |")
+                  f"{r['wall_s']:.0f} | {_short(r['version'])} |")
     if args.figure:
         figure(rows, args.figure)
 
@@ -528,6 +534,7 @@ def main(argv=None):
     fg.add_argument("--out", default=os.path.join(REPO, "docs", "figures"))
     c = sub.add_parser("table")
     c.add_argument("--figure")
+    c.add_argument("--scenes", help="comma-separated scene names (default: all)")
     args = ap.parse_args(argv)
     {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "target": target, "figures": figures, "table": table}[args.cmd](args)
     return 0
