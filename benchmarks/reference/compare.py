@@ -460,7 +460,7 @@ def figures(args):
         for ax, key in zip(axes, ("damaged_fraction", "mass_above_1vesc", "ke_fraction")):
             ax.plot(t, [o[key] for o in r["observables"]], st, label=name, ms=4)
     for ax, key in zip(axes, ("fully damaged mass fraction", "M(> v_esc) / M", "KE (cm frame) / E_imp")):
-        ax.set(xlabel="t [s] (contact at ~0.3 s)", ylabel=key)
+        ax.set(xlabel="t [s] (first contact at ~0.5 s)", ylabel=key)
     axes[0].legend(fontsize=7)
     fig.suptitle("default scene, 2000 particles, still target")
     fig.tight_layout()
