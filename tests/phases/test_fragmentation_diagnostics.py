@@ -57,9 +57,12 @@ def impact(tmp_path_factory):
     rows = []  # (the diagnostics row, the state it was computed from, compute rotsph/gravpe)
     orig_diag = SPHRun.diagnostics
 
+    with_compute = []  # the LAMMPS instances given the compute (a phase continues in a new one per chunk)
+
     def recording(self, st, wall):
-        if not rows:
+        if not any(lmp is self.lmp for lmp in with_compute):
             self.lmp.command("compute test_gpe all rotsph/gravpe gravity")
+            with_compute.append(self.lmp)
         row = orig_diag(self, st, wall)
         rows.append((row, {k: np.copy(st[k]) for k in ("id", "x", "v", "mass", "h")},
                      float(self.lmp.extract_compute("test_gpe", 0, 0))))
