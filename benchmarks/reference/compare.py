@@ -307,7 +307,7 @@ def sph(args):
         wall += run_osph(out, keys, args.threads)
         st = states.load_state(os.path.join(out, "sph_handoff.csv"))
         info = json.load(open(os.path.join(out, "run.json")))
-        st["time"] = sc["t_sph"]
+        st["time"] = float(keys["frag_time"])
         snaps.append(st)
         settings, version = keys, _osph_version()
         extra = dict(osph_run=info.get("counts"), osph_jobs={k: v for k, v in info.items() if k in ("wall_s",)})
