@@ -1,9 +1,9 @@
 """Driver of the accuracy-cost harness (pyrotsph.studies.accuracy, issue 10) on the two scenes of
 docs/accuracy.md, at the reduced resolution today's budget allows:
 
-    .venv/bin/python benchmarks/accuracy.py default  [--jobs 2 --wrap /work/wt/run1] [--knobs ...]
-    /work/wt/run1 .venv/bin/python benchmarks/accuracy.py default --shard 0/2 &   # or: two processes,
-    /work/wt/run1 .venv/bin/python benchmarks/accuracy.py default --shard 1/2 &   # one CPU slot each
+    .venv/bin/python benchmarks/accuracy.py default  [--jobs 2 --wrap "nice -n 5"] [--knobs ...]
+    .venv/bin/python benchmarks/accuracy.py default --shard 0/2 &   # or: two processes,
+    .venv/bin/python benchmarks/accuracy.py default --shard 1/2 &   # one core each
     .venv/bin/python benchmarks/accuracy.py target100km [...]
     .venv/bin/python benchmarks/accuracy.py default --report      # table + figures only
 
@@ -13,8 +13,8 @@ docs/accuracy.md, at the reduced resolution today's budget allows:
 * ``target100km``: the same impact (Q/Q*_D = 0.3, 5 km/s, 45 deg, P = 3 h) into a D = 100 km
   target, 3000 particles, hand-off at 60 s, stabilisation 300 s, N-body 1 day; a subset of knobs.
 
-Cases run one rank each (``--jobs`` of them at once, each through ``--wrap``, e.g. the machine's
-CPU-slot wrapper); the table (accuracy.json, accuracy.h5) and the PNG figures go to
+Cases run one rank each (``--jobs`` of them at once, each through ``--wrap``, a command prefix
+such as ``nice -n 5`` or a scheduler's launcher); the table (accuracy.json, accuracy.h5) and the PNG figures go to
 benchmarks/results/accuracy_<scene>/ and the runs to out/accuracy/<scene>/.
 """
 from __future__ import annotations

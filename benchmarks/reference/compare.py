@@ -7,8 +7,8 @@
     $PY $H nbody default10k_still --sph opensph:LABEL --nbody pyrotsph [--days 5]
     $PY $H table                     # markdown tables of every row, and the figures
 
-OpenSPH runs as a tool (shared/tools/opensph; ``OSPH_IMPACT`` = its binary, default
-/work/osph_build/build/osph_impact): its own preset, the scene's keys, and ``--osph`` overrides.
+OpenSPH runs as a tool (shared/tools/opensph, built once with its build.sh; ``OSPH_IMPACT`` = the
+path of its binary BUILD_DIR/build/osph_impact, or ``osph_impact`` on PATH): its own preset, the scene's keys, and ``--osph`` overrides.
 pyrotsph runs the same scene through its library (``--set`` overrides the scene). Labels: ``opensph*``
 selects ``numerics.preset = "opensph"`` (OpenSPH's preset as it runs, its warm start with a
 short stabilisation included); ``reference*`` the preset ``reference`` (OpenSPH's numerics) with
@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -42,7 +43,7 @@ sys.path.insert(0, HERE)
 import states  # noqa: E402
 
 TOOL = os.environ.get("OSPH_TOOL", os.path.join(REPO, "..", "shared", "tools", "opensph"))
-OSPH = os.environ.get("OSPH_IMPACT", "/work/osph_build/build/osph_impact")
+OSPH = os.environ.get("OSPH_IMPACT") or shutil.which("osph_impact") or ""
 RUNS = os.path.join(REPO, "runs", "reference")
 RESULTS = os.path.join(REPO, "benchmarks", "results", "reference")
 PY = sys.executable
@@ -132,6 +133,9 @@ def _ours_cmd(ranks, *args):
 
 
 def run_osph(out, keys, threads):
+    if not OSPH or not os.access(OSPH, os.X_OK):
+        raise SystemExit("compare: OSPH_IMPACT: set it to OpenSPH's osph_impact binary (shared/tools/opensph/build.sh "
+                         f"GIT_DIR BUILD_DIR makes BUILD_DIR/build/osph_impact), got {OSPH!r}")
     os.makedirs(out, exist_ok=True)
     args = [OSPH] + [f"{k}={v}" for k, v in {**keys, "output_dir": out, "threads": threads}.items()]
     return _run_logged(args, os.path.join(out, "driver.log"), "osph_impact")
@@ -390,31 +394,6 @@ def table(args):
             print(f"| {r['scene']} | {r['sph']} | {r['nbody']} | {r['days']:g} | {lr['M_LR/M_tot']:.4f} | "
                   f"{f['M_ej_kg']:.3g} | {period:.3g} | {f['bodies']} | "
                   f"{r['wall_s']:.0f} | {_short(r['version'])} |")
-    if args.figure:
-        figure(rows, args.figure)
-
-
-def figure(rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    scenes = sorted({r["scene"] for r in rows})
-    fig, axes = plt.subplots(1, len(scenes), figsize=(5 * len(scenes), 4), squeeze=False)
-    for ax, scn in zip(axes[0], scenes):
-        for r in rows:
-            if r["scene"] == scn:
-                ax.loglog(states.CURVE_Q, np.maximum(r["curve"], 1e-5), label=f"{r['code']} {r['label']}")
-        ax.axvline(1.0, color="0.6", lw=0.8)
-        ax.set_xlabel("|v - v_cm| / v_esc")
-        ax.set_ylabel("M(> v) / M")
-        ax.set_title(scn)
-        ax.set_ylim(1e-4, 1.2)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    print(f"figure: {path}")
 
 
 def _row(rows, scene, code, label):
@@ -533,7 +512,6 @@ def main(argv=None):
     fg = sub.add_parser("figures")
     fg.add_argument("--out", default=os.path.join(REPO, "docs", "figures"))
     c = sub.add_parser("table")
-    c.add_argument("--figure")
     c.add_argument("--scenes", help="comma-separated scene names (default: all)")
     args = ap.parse_args(argv)
     {"sph": sph, "nbody": lambda a: cell(a.scene, a.sph, a.nbody, a.days, a.ranks, a.threads), "target": target, "figures": figures, "table": table}[args.cmd](args)
