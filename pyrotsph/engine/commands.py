@@ -11,12 +11,19 @@ from ..particles import FLAWS_FIX, FLAWS_SECTION, STATE_FIX, STATE_SECTION
 from ..scene import MATERIAL_KEYS, Scene
 
 
+# spatial decomposition by atom counts (a cheap start-of-run balance: each chunk is a new run)
+BALANCE = "balance 1.02 shift xyz 20 1.01"
+# pair_style rotsph/solid hgrow: its neighbour list serves h up to HGROW * max(h at run start)
+HGROW = 2.0
+
+
 def setup(datafile: str, skin: float, flaws: bool = False, boundary: str = "m m m",
-          impact: bool = True) -> list[str]:
+          impact: bool = True, h_collections: list[float] | None = None) -> list[str]:
     """Box, atom style and the particles (with their SPH state, and restored flaws) from a data file.
 
     boundary: three of p, f, m (checked). impact: the target/impactor groups, and no spatial
-    sorting (far ejecta would make too many sort bins)."""
+    sorting (far ejecta would make too many sort bins). h_collections: upper bounds of 2h [m]
+    (:func:`size_collections`) for ``neighbor multi``; None: one bin grid for all (``bin``)."""
     if not (isinstance(boundary, str) and len(boundary.split()) == 3
             and all(b in ("p", "f", "m", "s") for b in boundary.split())):
         raise ValueError(f"boundary: expected three of p, f, s, m, got {boundary!r}")
@@ -27,7 +34,35 @@ def setup(datafile: str, skin: float, flaws: bool = False, boundary: str = "m m 
              "newton off", f"boundary {boundary}", "comm_modify vel yes", STATE_FIX]
             + ([FLAWS_FIX] if flaws else []) + [read]
             + (["group target type 1", "group impactor type 2"] if impact else [])
-            + [f"neighbor {num(skin, 'skin')} bin", "neigh_modify every 1 delay 0 check yes"])
+            + neighbors(skin, h_collections))
+
+
+def size_collections(h, hgrow: float = HGROW, ratio: float = 1.5, most: int = 6) -> list[float]:
+    """Upper bounds of 2h [m] for LAMMPS's ``neighbor multi`` size collections.
+
+    With one bin grid, every particle searches the reach of the largest h in the run (2 hgrow
+    max h + skin: 2,455 m late in the default impact, where 99 % of the particles need 890 m),
+    21x the volume it needs. Collections bin each h class on a grid of its own. The first bound
+    takes in 99 % of the particles with 10 % room to grow; the next ones grow by `ratio`; the
+    last is 2 hcap (the integrator caps h at hcap = hgrow max h), so every particle has one."""
+    import numpy as np
+
+    h = np.asarray(h, dtype=float)
+    top = 2.0 * hgrow * float(h.max()) * (1.0 + 1e-9)
+    bounds = [2.0 * 1.1 * float(np.quantile(h, 0.99))]
+    while bounds[-1] * ratio < top and len(bounds) < most - 1:
+        bounds.append(bounds[-1] * ratio)
+    return [b for b in bounds if b < top] + [top]
+
+
+def neighbors(skin: float, h_collections: list[float] | None = None) -> list[str]:
+    """The SPH neighbour settings: rebuilt whenever needed (the integrator forces a rebuild on
+    displacement plus h growth); ``multi`` size collections when bounds are given."""
+    if not h_collections:
+        return [f"neighbor {num(skin, 'skin')} bin", "neigh_modify every 1 delay 0 check yes"]
+    bounds = " ".join(num(b, "h collection") for b in h_collections)
+    return [f"neighbor {num(skin, 'skin')} multi", "neigh_modify every 1 delay 0 check yes",
+            f"neigh_modify collection/interval {integer(len(h_collections), 'collections')} {bounds}"]
 
 
 def material(scene: Scene) -> str:
@@ -50,6 +85,7 @@ def pair_style(scene: Scene, *, fracture: bool) -> str:
     w += ["balsara", "yes" if n.balsara else "no"]
     w += ["astress", num(n.astress, "numerics.astress"), "4"] if n.astress > 0 else ["astress off"]
     w += ["correction", "yes" if n.correction else "no", "strength", "yes" if n.strength else "no"]
+    w += ["hgrow", num(HGROW, "hgrow")]
     w += ["fracture", "yes" if (fracture and n.fracture) else "no"]
     w += ["energy", word(n.energy, "numerics.energy")]
     w += ["shear_pairs", word(n.shear_pairs, "numerics.shear_pairs"), "damage_h", word(n.damage_h, "numerics.damage_h"),

@@ -79,7 +79,8 @@ class SPHRun:
         fracture = phase == "fragmentation"
         restored = p.flaws is not None
         self.skin = 0.3 * float(np.max(p.h)) if skin is None else float(skin)
-        cmds = commands.setup(self.datafile, skin=self.skin, flaws=restored)
+        self._collections = commands.size_collections(p.h)
+        cmds = commands.setup(self.datafile, skin=self.skin, flaws=restored, h_collections=self._collections)
         cmds += [commands.pair_style(scene, fracture=fracture), commands.material(scene)]
         cmds += commands.gravity(scene) + commands.frame(scene)
         if phase == "stabilization":
@@ -90,6 +91,10 @@ class SPHRun:
         cmds += commands.thermo()
         if time != 0.0 or step != 0:
             cmds.append(f"reset_timestep {integer(step, 'step')} time {num(time, 'time')}")
+        if self.comm.size > 1:
+            # equal atom counts per rank: a box that grows with the ejecta would otherwise leave
+            # the target on one rank (late in the default impact, 17,419 atoms against 2,684)
+            cmds.append(commands.BALANCE)
         for c in cmds:
             self.lmp.command(c)
         self._exact_masses(p, restore or {})
@@ -125,6 +130,11 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
+        # each run sets hcap anew from the current max h: the collections must reach it
+        bounds = commands.size_collections(gather(self.lmp, "radius"))
+        if bounds != self._collections:
+            self._collections = bounds
+            self.lmp.command(commands.neighbors(self.skin, bounds)[-1])
         # always a full set-up (neighbour lists built anew); the phases also continue from their
         # saved state after every chunk (checkpoint.continue_from), so a run resumed at a chunk
         # boundary sums its neighbours in the same order as an uninterrupted run, on any number

@@ -31,6 +31,9 @@ PairRotSPHSolid::PairRotSPHSolid(LAMMPS *lmp) : Pair(lmp)
   manybody_flag = 1;
   no_virial_fdotr_compute = 1;
   comm_forward = 16;
+  // the reach of a pair is h_i + h_j (radius = h): `neighbor multi` with size collections
+  // bins each h class on its own grid instead of every particle on the largest h's
+  finitecutflag = 1;
   fill_table<63>(force_table);
 }
 
