@@ -241,3 +241,39 @@ def test_one_and_two_ranks_give_the_same_diagnostics(stabilized, tmp_path):
     assert len(a["time"]) == len(b["time"])
     for k in ("time", "kinetic_energy", "internal_energy", "damaged_mass"):
         np.testing.assert_allclose(a[k], b[k], rtol=1e-6, atol=1e-12 * np.abs(a[k]).max(), err_msg=k)
+
+
+def test_size_collections_cover_every_h_the_run_allows():
+    from pyrotsph.engine import commands
+
+    h = np.r_[np.full(990, 380.0), np.linspace(400.0, 600.0, 10)]
+    b = commands.size_collections(h)
+    assert b[-1] >= 2 * commands.HGROW * 600.0          # the integrator caps h at hgrow * max h
+    assert b[0] >= 2 * np.quantile(h, 0.99)              # the bulk in the first collection
+    assert all(x < y for x, y in zip(b, b[1:])) and len(b) <= 6
+    assert commands.size_collections(np.full(10, 1.0)) == pytest.approx([2.2, 3.3, 4.0], rel=1e-8)
+
+
+def test_size_collections_change_only_the_order_of_sums(stabilized, tmp_path, monkeypatch):
+    """`neighbor multi` finds the same pairs as one bin grid: the impact agrees to round-off."""
+    from dataclasses import replace
+
+    from pyrotsph.engine import commands
+
+    tmp, scene, p, info = stabilized
+    finals = {}
+    for mode in ("multi", "bin"):
+        if mode == "bin":
+            monkeypatch.setattr(commands, "size_collections", lambda h, **kw: None)
+        sc = replace(scene, output=replace(scene.output, dir=str(tmp_path / mode)))
+        res = run_fragmentation(sc, progress=False, resume=False)
+        with open(os.path.join(sc.output.dir, "fragmentation.log")) as fh:
+            assert f"half/size/{mode}/atomonly/newtoff" in fh.read()
+        finals[mode] = read_snapshot(res.results_file, 2)
+    a, b = finals["multi"], finals["bin"]
+    ia, ib = np.argsort(a["id"]), np.argsort(b["id"])
+    scale = np.abs(a["v"]).max()
+    # measured: 4.6e-15 of the largest speed and 2.7e-16 D in position after 1 s of impact
+    # (summation order only); 100x that
+    assert np.abs(a["v"][ia] - b["v"][ib]).max() < 5e-13 * scale
+    assert np.abs(a["x"][ia] - b["x"][ib]).max() < 3e-14 * scene.target.diameter
