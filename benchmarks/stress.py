@@ -64,7 +64,10 @@ def scene_dict(case: str, n: int, workdir: str, cache: str, *, crossings=1.0, ro
     d = {"name": f"stress_{case}", "target": {"diameter": 10e3, "particles": n, "period_h": 3.0},
          "impactor": {"q_ratio": 0.3, "speed": 5000.0, "angle_deg": 45.0, "gap": 1.0},
          "stabilization": {"delta": 0.05, "tolerance": 1e-2, "cache_dir": cache},
-         "numerics": {}, "output": {"dir": os.path.join(workdir, case), "snapshots": 2, "dump": False}}
+         # the numerics docs/stability.md's results were measured with (the library's defaults
+         # before they became the default experiment's; pc + standard for the spin cases, docs/output.md)
+         "numerics": {"scheme": "pc", "energy": "standard", "cd": 0.2, "theta": 0.5, "gravity_reuse": 0.0},
+         "output": {"dir": os.path.join(workdir, case), "snapshots": 2, "dump": False}}
     for k, v in over.items():
         if k == "_spin":
             continue

@@ -205,13 +205,26 @@ class Stabilization:
             _err(f"{path}.cache_dir", f"expected a folder path, got {self.cache_dir!r}")
 
 
+#: the "balanced" point of the accuracy-cost front (PRESETS["balanced"], docs/accuracy.md)
+_BALANCED = {"numerics": {"courant": 0.25, "cd": 0.0, "theta": 0.7, "gravity_order": 3, "gravity_reuse": 2.0},
+             "reaccumulation": {"dt_factor": 0.2}}
+#: the library's default numerics, which are the default experiment's (inputs/default.toml): the
+#: balanced preset with the compatible energy equation and the leapfrog it needs. Why: impacts are
+#: what the library runs, and the standard equation gains or loses energy through one (-6 to -8 %
+#: at the hand-off of a default-like scene, +84 % with a one-particle impactor: docs/output.md);
+#: balanced keeps the errors at the hand-off below the flaw-seed noise at a fraction of the
+#: accurate cost. A target spinning alone for a whole rotation wants scheme = "pc" with
+#: energy = "standard" (docs/output.md, "Energy schemes"); so does the reference preset.
+DEFAULT_NUMERICS = {**_BALANCED["numerics"], "scheme": "leapfrog", "energy": "compatible"}
+
+
 @dataclass
 class Numerics:
     """What runs and how accurately. A term that is off costs nothing."""
     preset: str | None = None  # a named set of values (PRESETS), applied by scene_from_dict
     end_time: float = 10.0  # fragmentation phase [s]
-    courant: float = 0.25
-    cd: float = 0.2
+    courant: float = DEFAULT_NUMERICS["courant"]
+    cd: float = DEFAULT_NUMERICS["cd"]  # value-to-derivative criterion (0 = off)
     cd_target_only: bool = True
     # value-to-derivative scales s_q (OpenSPH's impact preset: energy 10 J/kg, deviatoric stress
     # 4e6 Pa, damage 0.25 on D^(1/3), density 100 kg/m3)
@@ -219,13 +232,12 @@ class Numerics:
     scale_e: float = 10.0
     scale_S: float = 4.0e6
     scale_D: float = 0.25
-    scheme: str = "pc"  # the method's predictor-corrector, or "leapfrog" (kick-drift-kick)
+    scheme: str = DEFAULT_NUMERICS["scheme"]  # "leapfrog" (kick-drift-kick) or the method's predictor-corrector "pc"
     # energy equation: "standard" du/dt = (-p div v + S:eps)/rho + AV heating, or "compatible"
-    # (Owen 2014: pairwise work, kinetic + internal energy conserved; needs leapfrog). Impacts
-    # should use compatible (inputs/default.toml does): the standard equation with the correction
-    # tensor gained +84 % with a one-particle impactor (docs/output.md). Long runs of a spinning
-    # body alone should not: with leapfrog it fails the one-rotation test (damage appears).
-    energy: str = "standard"
+    # (Owen 2014: pairwise work, kinetic + internal energy conserved; needs leapfrog; the default,
+    # DEFAULT_NUMERICS). Long runs of a spinning body alone should use standard with pc: with
+    # leapfrog it fails the one-rotation test (damage appears).
+    energy: str = DEFAULT_NUMERICS["energy"]
     av_alpha: float = 1.5
     av_beta: float = 3.0
     balsara: bool = False
@@ -234,9 +246,9 @@ class Numerics:
     strength: bool = True
     fracture: bool = True
     gravity: bool = True
-    theta: float = 0.5
-    gravity_order: int = 3
-    gravity_reuse: float = 0.0  # re-use the gravity tree for this long [s] (0 = every step)
+    theta: float = DEFAULT_NUMERICS["theta"]
+    gravity_order: int = DEFAULT_NUMERICS["gravity_order"]
+    gravity_reuse: float = DEFAULT_NUMERICS["gravity_reuse"]  # re-use the gravity tree for this long [s] (0 = every step)
     seed: int = 1234  # flaw assignment
     # method details (docs/pair_rotsph_solid.md, docs/fix_rotsph_integrate.md); OpenSPH's choice
     # in brackets where it differs from the default
@@ -262,7 +274,8 @@ class Numerics:
         _choice(f"{path}.scheme", self.scheme, ("pc", "leapfrog"))
         _choice(f"{path}.energy", self.energy, ("standard", "compatible"))
         if self.energy == "compatible" and self.scheme != "leapfrog":
-            _err(f"{path}.scheme", f"energy = \"compatible\" needs scheme = \"leapfrog\", got {self.scheme!r}")
+            _err(f"{path}.scheme", f"energy = \"compatible\" (the default) needs scheme = \"leapfrog\", got "
+                 f"{self.scheme!r} (with \"pc\" set energy = \"standard\")")
         self.av_alpha = _num(f"{path}.av_alpha", self.av_alpha, 0, 10)
         self.av_beta = _num(f"{path}.av_beta", self.av_beta, 0, 20)
         self.astress = _num(f"{path}.astress", self.astress, 0, 1)
@@ -465,8 +478,13 @@ def _without_defaults(d: dict, ref: dict) -> dict:
 _SECTIONS = {"material": Material, "target": Target, "impactor": Impactor,
              "stabilization": Stabilization, "numerics": Numerics, "reaccumulation": Reaccumulation,
              "output": Output}
-#: each section's fields at their defaults (what Scene.key_dict leaves out)
+#: what Scene.key_dict leaves out: each section's fields at their defaults, except the numerics
+#: whose defaults became the default experiment's (DEFAULT_NUMERICS, issue 24), at the values
+#: they had before: the keys of existing scenes (caches, finished runs, campaign cases) stay
+#: as they were, and a scene that leaves them unset gets a key of its new numerics
 _DEFAULT_DICTS = {k: dataclasses.asdict(c()) for k, c in _SECTIONS.items()}
+_DEFAULT_DICTS["numerics"].update({"courant": 0.25, "cd": 0.2, "theta": 0.5, "gravity_order": 3,
+                                   "gravity_reuse": 0.0, "scheme": "pc", "energy": "standard"})
 
 
 #: named sets of scene values, section -> field -> value. A scene selects one with
@@ -474,13 +492,15 @@ _DEFAULT_DICTS = {k: dataclasses.asdict(c()) for k, c in _SECTIONS.items()}
 PRESETS = {
     # the method's reference code (OpenSPH) where pyrotsph's defaults differ, for like-with-like
     # comparisons (shared/ANCHORS.md; its impact presets, core/run/jobs/Presets.cpp, and its
-    # N-body job): h constant, no rotation terms in Hooke's law, gravity re-used for 5 s, CFL 0.2
+    # N-body job): its predictor-corrector with the standard energy equation, theta 0.5, h
+    # constant, no rotation terms in Hooke's law, gravity re-used for 5 s, CFL 0.2
     # + divergence criterion 0.005 (its impact presets use neither the value-to-derivative nor the
     # acceleration criterion: TIMESTEPPING_CRITERION = COURANT | DIVERGENCE),
     # identity fallback of the correction tensor, damage growth with the h at flaw assignment,
     # shear only within intact bodies, f_v = 4, hand-off at 10 s, impactor >= 100 particles
     "reference": {
-        "numerics": {"evolve_h": False, "hooke_rotation": False, "gravity_reuse": 5.0, "courant": 0.2,
+        "numerics": {"scheme": "pc", "energy": "standard", "theta": 0.5, "evolve_h": False, "hooke_rotation": False,
+                     "gravity_reuse": 5.0, "courant": 0.2,
                      "courant_divergence": 0.005, "cd": 0.0, "accel": 0.0, "correction_fallback": "identity",
                      "damage_h": "initial", "shear_pairs": "body", "end_time": 10.0},
         "reaccumulation": {"merge_speed_factor": 4.0, "merge_spin_factor": 1.0, "overlap": "pass",
@@ -497,8 +517,7 @@ PRESETS = {
                  "reaccumulation": {"dt_factor": 0.2}},
     # balanced: C = 0.25, no value-to-derivative criterion (at 100 km it held dt at 1e-4 s: 37x the
     # steps), theta 0.7 and the gravity field re-used for 2 s
-    "balanced": {"numerics": {"courant": 0.25, "cd": 0.0, "theta": 0.7, "gravity_order": 3, "gravity_reuse": 2.0},
-                 "reaccumulation": {"dt_factor": 0.2}},
+    "balanced": _BALANCED,
     # fast: monopole gravity at theta 1 re-used for 2 s, no value-to-derivative criterion, N-body
     # step factor 0.4 (the step is held at dt_max anyway)
     "fast": {"numerics": {"courant": 0.25, "cd": 0.0, "theta": 1.0, "gravity_order": 0, "gravity_reuse": 2.0},

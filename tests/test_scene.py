@@ -2,6 +2,7 @@
 LAMMPS; the scene turns into the expected commands."""
 import math
 import os
+import re
 
 import pytest
 
@@ -162,3 +163,56 @@ def test_unknown_preset_is_a_scene_error_naming_the_field():
         scene_from_dict({"numerics": {"preset": "fastest"}})
     with pytest.raises(SceneError, match="numerics.preset"):
         scene_from_dict({"numerics": {"preset": 3}})
+
+
+def test_a_scene_written_from_the_docs_gets_the_default_experiments_numerics():
+    """Issue 24, item 6: the library's defaults are inputs/default.toml's numerics (the balanced
+    preset, leapfrog, compatible energy), so a scene that names only its bodies runs like the
+    default experiment; only the hand-off time is the default scene's own choice."""
+    import dataclasses
+
+    from pyrotsph.scene import DEFAULT_NUMERICS, PRESETS, Numerics, Reaccumulation
+
+    default = load_scene(os.path.join(REPO, "inputs", "default.toml"))
+    minimal = scene_from_dict({"target": {"diameter": 10e3, "particles": 2000, "period_h": 3.0},
+                               "impactor": {"q_ratio": 0.3, "speed": 5000.0, "angle_deg": 45.0}})
+    for cls, sec, own in ((Numerics, "numerics", {"preset", "end_time"}), (Reaccumulation, "reaccumulation", set())):
+        for f in dataclasses.fields(cls):
+            if f.name not in own:
+                assert getattr(getattr(minimal, sec), f.name) == getattr(getattr(default, sec), f.name), (sec, f.name)
+    n = minimal.numerics
+    assert (n.scheme, n.energy, n.courant, n.cd, n.theta, n.gravity_order, n.gravity_reuse) == \
+        ("leapfrog", "compatible", 0.25, 0.0, 0.7, 3, 2.0)
+    assert Numerics().scheme == "leapfrog" and Scene().numerics.energy == "compatible"  # the Python API too
+    assert {**PRESETS["balanced"]["numerics"], "scheme": "leapfrog", "energy": "compatible"} == DEFAULT_NUMERICS
+    assert minimal.reaccumulation.dt_factor == PRESETS["balanced"]["reaccumulation"]["dt_factor"]
+    # docs/scene.md's table states the same defaults
+    text = open(os.path.join(REPO, "docs", "scene.md")).read()
+    rows = {m.group(1): m.group(2) for m in re.finditer(r"^\| `numerics\.([^|]+)` \| ([^|]+) \|", text, re.M)}
+    seen = 0
+    for names, vals in rows.items():
+        names = [k.strip(" `") for k in names.split(",")]
+        vals = [v.strip(' "') for v in vals.split(",")]
+        if len(names) != len(vals):
+            continue
+        for k, v in zip(names, vals):
+            if k in DEFAULT_NUMERICS:
+                ref = DEFAULT_NUMERICS[k]
+                assert (v == ref) if isinstance(ref, str) else float(v) == ref, (k, v, ref)
+                seen += 1
+    assert seen == len(DEFAULT_NUMERICS)
+
+
+def test_the_new_defaults_keep_the_keys_of_existing_scenes_and_the_reference_preset():
+    """Keys (caches, finished runs, campaign cases) of scenes that set their numerics are those
+    of before the defaults changed (hashes of the old code); the reference preset keeps the
+    method's predictor-corrector, standard energy and theta 0.5."""
+    assert load_scene(os.path.join(REPO, "inputs", "default.toml")).key() == "1d7c6524ed3b1754d395"
+    old = {"scheme": "pc", "energy": "standard", "cd": 0.2, "theta": 0.5, "gravity_reuse": 0.0}
+    assert scene_from_dict({"numerics": old}).key() == "73a2227b91187b82e2c6"  # the old scene_from_dict({})
+    assert scene_from_dict({}).key() != "73a2227b91187b82e2c6"  # its numerics changed: so does its key
+    ref = scene_from_dict({"numerics": {"preset": "reference"}})
+    assert ref.key() == "4c1c38e22995093431c3"
+    assert (ref.numerics.scheme, ref.numerics.energy, ref.numerics.theta) == ("pc", "standard", 0.5)
+    with pytest.raises(SceneError, match='numerics.scheme: .*set energy = "standard"'):
+        scene_from_dict({"numerics": {"scheme": "pc"}})

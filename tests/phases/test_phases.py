@@ -21,7 +21,11 @@ def small_scene(tmp, **over):
     d = {"name": "small", "target": {"diameter": 10e3, "particles": 400, "period_h": 3.0},
          "impactor": {"diameter": 1500.0, "speed": 3000.0, "angle_deg": 45.0, "gap": 1.0},
          "stabilization": {"time": 40.0, "delta": 0.05, "cache_dir": str(tmp / "cache")},
-         "numerics": {"end_time": 1.0, "theta": 0.7},
+         # pc + standard energy: a target spinning alone for a rotation needs them (docs/output.md);
+         # the numerics these tests were measured with (before the library's defaults became the
+         # default experiment's, scene.DEFAULT_NUMERICS)
+         "numerics": {"end_time": 1.0, "theta": 0.7, "scheme": "pc", "energy": "standard", "cd": 0.2,
+                      "gravity_reuse": 0.0},
          "output": {"dir": str(tmp / "out"), "snapshots": 2}}
     for k, v in over.items():
         d.setdefault(k, {}).update(v)
