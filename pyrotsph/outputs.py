@@ -29,7 +29,7 @@ from .scene import SceneError
 SPH_PARTS = ("material", "target", "impactor", "stabilization", "numerics")
 #: what each command writes into output.dir (a trailing "/" is a folder; "*" a pattern)
 STABILIZATION = ("stabilization_checkpoint.h5", "stabilization.log", "stabilization.data")
-FRAGMENTATION = ("checkpoint.h5", "fragmentation.h5", "fragmentation.log", "fragmentation.data",
+FRAGMENTATION = ("checkpoint.h5", "fragmentation.h5", "trajectory.h5md", "fragmentation.log", "fragmentation.data",
                  "fragment_[0-9][0-9][0-9][0-9].dump")
 NBODY = ("reaccumulated.h5", "nbody/")
 #: the analysis: summary.json is written last, so its presence marks a finished analysis
@@ -384,6 +384,11 @@ class Results:
     @property
     def snapshots(self) -> Snapshots:
         return self._once("snapshots", lambda: Snapshots(self._need("fragmentation.h5")))
+
+    @property
+    def trajectory(self) -> str:
+        """The path of trajectory.h5md (H5MD: every particle in every frame; docs/output.md)."""
+        return self._need("trajectory.h5md")
 
     @property
     def diagnostics(self) -> dict:

@@ -12,37 +12,13 @@ import pytest
 from pyrotsph import physics
 from pyrotsph.cli import main
 from pyrotsph.engine.sph_output import read_diagnostics
+from tiny import tiny_scene
 
-SCENE = """
-name = "cli"
-[target]
-diameter = 10e3
-particles = 60
-period_h = 3.0
-[impactor]
-diameter = 2000.0
-speed = 3000.0
-gap = 0.3
-[stabilization]
-time = 2.0
-cache_dir = "{cache}"
-[numerics]
-end_time = 0.6
-theta = 0.7
-[reaccumulation]
-enabled = false
-[output]
-dir = "{out}"
-snapshots = 1
-dump = false
-"""
 
 
 @pytest.fixture
 def scene_file(tmp_path):
-    path = tmp_path / "scene.toml"
-    path.write_text(SCENE.format(cache=tmp_path / "cache", out=tmp_path / "out"))
-    return path
+    return tiny_scene(tmp_path, name="cli", reaccumulation="enabled = false")
 
 
 def test_check_prints_the_resolved_scene(scene_file, capsys):

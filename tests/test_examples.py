@@ -13,29 +13,8 @@ import numpy as np
 import pytest
 
 from conftest import REPO
+from tiny import tiny_scene
 
-TINY = """
-name = "tiny"
-[target]
-diameter = 10e3
-particles = 60
-[impactor]
-diameter = 2000.0
-speed = 3000.0
-gap = 0.3
-[stabilization]
-time = 2.0
-cache_dir = "{cache}"
-[numerics]
-end_time = 0.6
-theta = 0.7
-[reaccumulation]
-end_time = 600.0
-[output]
-dir = "{out}"
-snapshots = 2
-dump = false
-"""
 
 #: the modules whose docstring examples are complete programs (the package face); the phases'
 #: sketches start from an earlier phase's state (sph_state, ...) and are not run here
@@ -66,8 +45,7 @@ def docstring_blocks(rel):
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     d = tmp_path_factory.mktemp("examples")
-    scene = d / "tiny.toml"
-    scene.write_text(TINY.format(cache=d / "cache", out=d / "out_default"))
+    scene = tiny_scene(d, "tiny.toml", snapshots=2, out=d / "out_default")
     return {"inputs/default.toml": str(scene), "out/default": str(d / "out_default")}
 
 

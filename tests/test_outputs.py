@@ -13,37 +13,13 @@ import pytest
 from pyrotsph import experiment, outputs
 from pyrotsph.cli import main
 from pyrotsph.scene import load_scene
+from tiny import tiny_scene
 
-SCENE = """
-name = "{name}"
-[target]
-diameter = 10e3
-particles = 60
-period_h = 3.0
-[impactor]
-diameter = 2000.0
-speed = {speed}
-gap = 0.3
-[stabilization]
-time = 2.0
-cache_dir = "{cache}"
-[numerics]
-end_time = 0.6
-theta = 0.7
-[reaccumulation]
-end_time = 600.0
-[output]
-dir = "{out}"
-snapshots = {snapshots}
-dump = {dump}
-"""
 
 
 def scene_file(tmp_path, name="a", speed=3000.0, snapshots=1, dump="false", out=None):
-    path = tmp_path / f"{name}_{snapshots}.toml"
-    path.write_text(SCENE.format(name=name, speed=speed, cache=tmp_path / "cache", out=out or tmp_path / "out",
-                                 snapshots=snapshots, dump=dump))
-    return path
+    return tiny_scene(tmp_path, f"{name}_{snapshots}.toml", name=name, speed=speed, snapshots=snapshots, dump=dump,
+                      out=out or tmp_path / "out")
 
 
 def listing(out):

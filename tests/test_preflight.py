@@ -12,39 +12,10 @@ import pytest
 from pyrotsph import physics, preflight
 from pyrotsph.cli import main
 from pyrotsph.scene import load_scene
+from tiny import tiny_scene
 
-SCENE = """
-name = "pre"
-[material]
-{material}
-[target]
-diameter = {diameter}
-particles = 60
-{spin}
-[impactor]
-diameter = {impactor}
-speed = 3000.0
-gap = 0.3
-[stabilization]
-time = 2.0
-cache_dir = "{cache}"
-[numerics]
-end_time = {end_time}
-theta = 0.7
-[reaccumulation]
-end_time = {nbody}
-[output]
-dir = "{out}"
-snapshots = 1
-dump = false
-"""
-OK = dict(material="", diameter=10e3, spin="period_h = 3.0", impactor=2000.0, end_time=0.6, nbody=600.0)
-
-
-def write(tmp_path, **kw):
-    path = tmp_path / "scene.toml"
-    path.write_text(SCENE.format(**{**OK, **kw}, cache=tmp_path / "cache", out=tmp_path / "out"))
-    return path
+def write(tmp_path, nbody=600.0, **kw):
+    return tiny_scene(tmp_path, name="pre", reaccumulation=f"end_time = {nbody}", **kw)
 
 
 def test_check_reports_what_the_run_will_be(tmp_path, capsys):

@@ -19,6 +19,7 @@ from .. import physics
 from ..engine.checkpoint import Checkpoint, continue_from, load_checkpoint, quarantine, run_info, save_checkpoint
 from ..frames import to_corotating, to_inertial
 from ..engine.lmp import path_arg
+from ..engine import trajectory
 from ..engine.sph_output import ResultsFile
 from ..particles import ETA_H, Particles, sphere
 from ..scene import Scene
@@ -214,6 +215,10 @@ def _usable_checkpoint(ckpt, key, results, resume, comm):
 def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
     """The result of a finished phase, from its checkpoint (in the inertial frame)."""
     _log(f"the fragmentation phase of this scene is finished: {results} (use --fresh to redo it)")
+    traj = os.path.join(os.path.dirname(results), trajectory.FILENAME)
+    if _comm().rank == 0 and not os.path.isfile(traj):  # a run of before it was written
+        trajectory.write(results, traj)
+    _comm().Barrier()
     st = dict(start.state)
     if scene.target.frame == "corotating":
         st["x"], st["v"] = to_inertial(st["x"], st["v"], scene.omega, start.time)
@@ -334,6 +339,7 @@ def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
         if run.escaped:
             esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0]}
             ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
+        trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))
     _checkpoint(ph, st, finished=True)
     escaped_list = run.escaped
     run.close()
