@@ -63,7 +63,7 @@ def _observables(out, summary):
     lr = summary.get("largest") or {}
     m_lr = float(lr.get("mass", m.max()))
     sc = summary.get("spin_change") or {}
-    wall = summary.get("wall_time_s") or {}
+    wall = summary.get("wall_time") or summary.get("wall_time_s") or {}
     return {"M_LR_over_M_tot": m_lr / total, "M_ej_kg": total - m_lr, "n_fragments": int(len(m)),
             "delta_omega_rad_s": sc.get("delta_omega"), "period_final_h":
             (sc["period_final"] / 3600.0) if sc.get("period_final") else None,

@@ -168,7 +168,7 @@ def main(argv=None):
                         s = run_experiment(scene, progress=False)
                         lr = s["largest"]
                         re = s.get("reaccumulation") or {}
-                        wall = s.get("wall_time_s", {})
+                        wall = s.get("wall_time") or s.get("wall_time_s", {})
                         row = {"case": name, "tag": args.tag, "overrides": overrides, "D_m": D, "q_ratio": q,
                                "angle_deg": angle, "particles": n,
                                "M_LR_over_M_tot": lr["mass_fraction"], "n_fragments": s["n_fragments"],

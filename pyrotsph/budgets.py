@@ -206,5 +206,8 @@ def summary(diag, sph: dict | None = None, handoff=None, nbody=None, *, threshol
     if warn is not None:
         for w in warnings:
             warn(f"WARNING: {w}")
-    out["units"] = {"energy.initial": "J", "*_energy*": "J", "*rel_error": "1", "at_time": "s"}
+    # a "*" matches any part of a dotted key (fnmatch); summary.json prefixes them "conservation."
+    out["units"] = {"*.energy.initial": "J", "*_energy_before": "J", "*_energy_after": "J", "*_energy_dropped": "J",
+                    "*_fraction": "1", "*rel_error": "1", "*rel_change": "1", "*.at_time": "s", "threshold": "1",
+                    "*.momentum.scale": "kg m/s", "*.angular_momentum.scale": "kg m^2/s", "*mass_budget_error": "1"}
     return out

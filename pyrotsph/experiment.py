@@ -155,8 +155,9 @@ def _with_reference(d, d_ref, out):
     else:
         why = "the stationary reference ejected no mass (only the largest remnant is left)"
     d["ejected_mass_ratio"] = {"mu_ej": mu, "ejected_mass": m_ej, "ejected_mass_stationary": m_ref,
-                               "reference_dir": os.path.join(out, "stationary"),
-                               "units": {"mu_ej": "1", "ejected_mass": "kg", "ejected_mass_stationary": "kg"}}
+                               "reference_dir": os.path.join(out, "stationary")}
+    d["units"].update({"ejected_mass_ratio.mu_ej": "1", "ejected_mass_ratio.ejected_mass": "kg",
+                       "ejected_mass_ratio.ejected_mass_stationary": "kg"})
     d["undefined"].pop("ejected_mass_ratio", None)
     d["undefined"].pop("ejected_mass_ratio.mu_ej", None)
     if why:
@@ -299,16 +300,15 @@ def _analyse(scene, st, out):
     _add_run_records(d, scene, st)
     d["contacts"] = _contacts(scene, agg)
     t_an = time.perf_counter() - t0
-    d["wall_time_s"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
-                        "total": st.wall_sph + st.wall_nbody + t_an,
-                        "stabilization_cached": st.stabilization_cached}
-    d["units"].update({"wall_time_s": "s", "handoff.time_s": "s", "handoff.vaporised_removed_mass_kg": "kg",
-                       "reaccumulation.t_end": "s"})
+    d["wall_time"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
+                      "total": st.wall_sph + st.wall_nbody + t_an}
+    d["stabilization_cached"] = bool(st.stabilization_cached)
     for k, why in d["undefined"].items():
         _log(f"undefined: {k}: {why}")
     d["conservation"] = st.conservation
     if getattr(scene, "auto_log", None):
         d["auto"] = scene.auto_log
+    d = _schema(d)
     fit = (d.get("sfd") or {}).get("fit") or {}
     if fit.get("slope") is not None:
         _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} from {fit['n_sizes']} "
@@ -375,15 +375,69 @@ def _add_run_records(d: dict, scene, st):
     """The scene, its key, the hand-off and the reaccumulation's counters and budgets."""
     d["scene"] = scene.to_dict()
     d["scene_key"] = st.scene_key
-    d["handoff"] = {"time_s": st.handoff_time, "spheres": int(st.handoff["spheres"]),
-                    "vaporised_removed_count": st.removed.count, "vaporised_removed_mass_kg": st.removed.mass,
+    d["handoff"] = {"time": st.handoff_time, "spheres": int(st.handoff["spheres"]),
+                    "vaporised_removed_count": int(st.removed.count), "vaporised_removed_mass": st.removed.mass,
                     "mass_budget_error": st.handoff_mass_budget_error}
     if st.nbody_ran:
-        d["reaccumulation"] = {"counters": st.counters, "steps": st.steps, "t_end": st.t,
+        d["reaccumulation"] = {**_split_counters(st.counters), "steps": int(st.steps), "t_end": st.t,
                                "mass_budget_error": st.mass_budget_error, "escaped_count": len(st.escaped)}
     else:
         d["reaccumulation"] = None
         d["undefined"]["reaccumulation"] = "reaccumulation.enabled = false: the fragments are the hand-off spheres"
+
+
+#: summary.json's schema (docs/output.md, "summary.json"): its version, and the N-body phase's
+#: records by kind: counts (integers), measured quantities with their units, and the settings the
+#: phase ran with (granular contacts: the design of the contact model)
+SUMMARY_SCHEMA = 2
+COUNTS = ("merges", "bounces", "passes", "overlap_merges", "repels", "deferred", "stops", "contacts")
+QUANTITIES = {"absorbed_mass": "kg", "max_radius": "m", "reach": "m", "max_overlap": "1", "energy_initial": "J"}
+SETTINGS = {"youngs_modulus": "Pa", "design_speed": "m/s", "contact_time": "s", "dt_contact": "s",
+            "overlap_design": "1", "rolling_stiffness": "N/m", "viscoelastic": "1"}
+#: units of the keys of summary.json outside the family's parts (those carry theirs)
+RUN_UNITS = {"handoff.time": "s", "handoff.spheres": "1", "handoff.vaporised_removed_count": "1",
+             "handoff.vaporised_removed_mass": "kg", "handoff.mass_budget_error": "1",
+             "reaccumulation.steps": "1", "reaccumulation.t_end": "s", "reaccumulation.mass_budget_error": "1",
+             "reaccumulation.escaped_count": "1", "stabilization_cached": "1",
+             **{f"wall_time.{k}": "s" for k in ("sph_phases", "reaccumulation", "analysis", "total")},
+             **{f"reaccumulation.counters.{k}": "1" for k in COUNTS},
+             **{f"reaccumulation.quantities.{k}": u for k, u in QUANTITIES.items()},
+             **{f"reaccumulation.settings.{k}": u for k, u in SETTINGS.items()}}
+
+
+def _split_counters(c: dict) -> dict:
+    """The N-body phase's counters as counts (int), quantities and settings (SUMMARY_SCHEMA);
+    a name of none of them is a quantity."""
+    out = {"counters": {}, "quantities": {}, "settings": {}}
+    for k, v in c.items():
+        if k in COUNTS:
+            out["counters"][k] = int(round(float(v)))
+        else:
+            out["settings" if k in SETTINGS else "quantities"][k] = v
+    return out
+
+
+def _schema(d: dict) -> dict:
+    """summary.json in one convention: SI units, all in the top-level "units" (dotted key ->
+    unit; a "*" matches any name), no unit in a key's name; "schema" its version."""
+    units = {}
+
+    def lift(node, path):
+        if not isinstance(node, dict):
+            return
+        for k, u in (node.pop("units", None) or {}).items():
+            units[f"{path}{k}"] = u
+        for k, v in node.items():
+            if k not in ("scene", "auto"):
+                lift(v, f"{path}{k}.")
+
+    lift(d, "")
+    units.update(RUN_UNITS)
+    units["largest.period"] = units["spin_change.period_initial"] = units["spin_change.period_final"] = "s"
+    out = {"schema": SUMMARY_SCHEMA}
+    out.update({k: v for k, v in d.items() if k != "units"})
+    out["units"] = dict(sorted(units.items()))
+    return out
 
 
 def _contacts(scene, agg) -> dict:

@@ -90,7 +90,7 @@ def test_mass_budget_with_sublimation(rotating, sub):
     vapour = sph["e"] > E_SUB
     assert vapour.sum() >= 1  # the sublimation cut does remove something here
     assert s["handoff"]["vaporised_removed_count"] == vapour.sum()
-    assert s["handoff"]["vaporised_removed_mass_kg"] == pytest.approx(sph["mass"][vapour].sum(), rel=1e-14)
+    assert s["handoff"]["vaporised_removed_mass"] == pytest.approx(sph["mass"][vapour].sum(), rel=1e-14)
     assert s["total_mass"] == pytest.approx(m_sph, rel=1e-14)  # was m_sph + vapour: counted twice
     assert fam["mass"].sum() + sph["mass"][vapour].sum() == pytest.approx(m_sph, rel=1e-13)
     assert s["largest"]["mass_fraction"] == pytest.approx(fam["mass"][0] / m_sph, rel=1e-14)
@@ -214,7 +214,7 @@ def test_analyse_from_reaccumulated_h5_gives_the_same_summary(rotating, monkeypa
     d = experiment.analyse(out)
     after = summary(out)
     for s in (before, after, d):
-        s.pop("wall_time_s")
+        s.pop("wall_time")
     assert json.loads(json.dumps(d)) == after == before
 
 
@@ -265,7 +265,7 @@ def test_head_on_still_target_failed_analysis_and_rerun(tmp_path, cache, monkeyp
     assert s["spin_change"]["delta_omega"] == pytest.approx(fam["spin"][0, 2], rel=1e-14)
     assert s["total_mass"] == pytest.approx(sph["mass"].sum(), rel=1e-14)
     assert s["ejected"]["ejected_mass"] == pytest.approx(fam["mass"][1:].sum(), rel=1e-14)
-    assert s["handoff"]["vaporised_removed_mass_kg"] == 0.0
+    assert s["handoff"]["vaporised_removed_mass"] == 0.0
     assert s["ejected_mass_ratio"] is None and "ejected_mass_ratio" in s["undefined"]
     # a head-on impact into a still target brings no angular momentum: what the fragments carry
     # is the SPH phase's own drift (it does not conserve L exactly: measured 4e-3 of the
@@ -285,7 +285,7 @@ def test_head_on_still_target_failed_analysis_and_rerun(tmp_path, cache, monkeyp
     assert cli.main(["analyse", str(out)]) == 0
     again = summary(out)
     for x in (again, s):
-        x.pop("wall_time_s")
+        x.pop("wall_time")
     assert again == s
     assert cli.main(["analyse", str(tmp_path / "nothing")]) == 2
     assert "reaccumulated.h5: no such file" in capsys.readouterr().err

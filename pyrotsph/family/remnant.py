@@ -154,8 +154,10 @@ class SpinChange:
 
     ``omega_initial``, ``omega_final`` [rad/s] signed components along the axis (positive in the
     sense of the target's spin, +z); ``delta_omega`` = omega_final - omega_initial [rad/s]
-    (> 0 spin-up, < 0 spin-down); ``period_initial``, ``period_final`` [s] = 2 pi / |omega|
-    (None in to_dict when not rotating); ``axis`` unit vector.
+    (> 0 spin-up, < 0 spin-down); ``period_initial`` [s] = 2 pi / |omega_initial|,
+    ``period_final`` [s] = 2 pi / |spin| of the largest remnant, its rotation period about its own
+    spin axis, the same as ``LargestRemnant.period`` (one definition of a period: 2 pi over the
+    length of the spin vector; None in to_dict when not rotating); ``axis`` unit vector.
     """
 
     omega_initial: float
@@ -185,7 +187,7 @@ def spin_change(largest, target_omega, axis=_Z):
     w1 = float(lr.spin @ ax)
     p = lambda w: 2.0 * math.pi / abs(w) if w != 0 else math.inf
     return SpinChange(omega_initial=w0, omega_final=w1, delta_omega=w1 - w0, period_initial=p(w0),
-                      period_final=p(w1), axis=ax)
+                      period_final=p(float(np.linalg.norm(lr.spin))), axis=ax)
 
 
 def transfer_efficiency(l_lr, l_pb, l_imp):

@@ -88,7 +88,7 @@ def summarize(frags, *, total_mass=None, target_omega=None, l_target=None, l_imp
         sc = spin_change(lr, target_omega, axis)
         if sc.omega_initial == 0:
             undefined["spin_change.period_initial"] = "the target does not spin (infinite period)"
-        if sc.omega_final == 0:
+        if not lr.omega > 0:
             undefined["spin_change.period_final"] = no_spin
     mt = None
     if l_impactor is None:

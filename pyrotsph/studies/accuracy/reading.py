@@ -49,7 +49,7 @@ def measure(case: cp.Case) -> dict:
     cons = (s.get("conservation") or {}).get("fragmentation") or {}
     for k in ("energy", "momentum", "angular_momentum"):
         row[f"{k}_budget"] = abs(_f((cons.get(k) or {}).get("max_rel_error")))
-    wall = s.get("wall_time_s") or {}
+    wall = s.get("wall_time") or s.get("wall_time_s") or {}  # summary.json schema 2, or before
     row.update(wall_nbody_s=_f(wall.get("reaccumulation")), nbody_steps=_f((s.get("reaccumulation") or {}).get("steps")))
     row.update(handoff_damage=math.nan, handoff_speed=math.nan, handoff_energy=math.nan, sph_steps=math.nan,
                wall_stabilization_s=math.nan, wall_fragmentation_s=math.nan)

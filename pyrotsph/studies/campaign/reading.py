@@ -26,7 +26,7 @@ SUMMARY_FIELDS = {
     "delta_omega_rad_s": [("spin_change", "delta_omega")],
     "gamma": [("momentum_transfer", "gamma")],
     "n_fragments": [("n_fragments",)],
-    "wall_time_s": [("wall_time_s", "total")],
+    "wall_time_s": [("wall_time", "total"), ("wall_time_s", "total")],  # schema 2, then before
     "sfd_diameter_m": [("sfd", "diameter")],
 }
 
