@@ -24,7 +24,7 @@ from . import budgets, physics
 from .phases import end_state
 from .phases.handoff import handoff
 from .phases.nbody import Escaped, run_reaccumulation
-from .family.plots import PLOTS, write_plots
+from .family.plots import GRANULAR_PLOTS, PLOTS, write_plots
 from .phases.fragment import run_fragmentation
 from .engine.sph_output import read_diagnostics
 from .engine.sph_run import _comm, _log
@@ -114,13 +114,13 @@ def _complete(scene: Scene, d: dict, lost: list):
         return
     _log(f"results for this scene exist, but {', '.join(lost)} are missing: writing them again from "
          f"{os.path.join(out, end_state.FILENAME)} (nothing else is recomputed)")
-    frags, _ = _bodies(scene, state)
+    frags, agg = _bodies(scene, state)
     if _comm().rank == 0:
         if "family.h5" in lost:
             _write_family(os.path.join(out, "family.h5"), frags, d)
-        plots = [n for n in lost if n in PLOTS]
+        plots = [n for n in lost if n in PLOTS + GRANULAR_PLOTS]
         if plots:
-            _write_plots(out, frags, plots)
+            _write_plots(out, frags, plots, **_plot_inputs(scene, state, frags, agg))
     _comm().Barrier()
 
 
@@ -314,7 +314,7 @@ def _analyse(scene, st, out):
         _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} from {fit['n_sizes']} "
              f"sizes with D >= {fit['d_min']:.4g} m ({fit['multiple']:g} x the target particle size)")
     if comm.rank == 0:
-        _write_outputs(out, frags, d)
+        _write_outputs(out, frags, d, _plot_inputs(scene, st, frags, agg))
     comm.Barrier()
     return outputs.Summary(d)
 
@@ -322,19 +322,30 @@ def _analyse(scene, st, out):
 def _bodies(scene, st):
     """(fragments, aggregates or None) of the spheres left and escaped: granular contacts,
     aggregates of touching spheres (pyrotsph.family.aggregates); hard ones, the spheres."""
-    parts = [st.spheres] + ([st.escaped.spheres()] if len(st.escaped) else [])
-    parts = [p for p in parts if len(p)]
-    x = np.concatenate([p.x for p in parts])
-    v = np.concatenate([p.v for p in parts])
-    m = np.concatenate([p.m for p in parts])
-    r = np.concatenate([p.r for p in parts])
-    w = np.concatenate([p.omega for p in parts])
+    m, x, v, r, w = _spheres(st)
     if scene.reaccumulation.contacts == "granular":
         from .family.aggregates import aggregates
 
         agg, frags = aggregates(m, x, v, r, w)
         return frags, agg
     return family.fragments(m, x, v, radius=r, omega=w), None
+
+
+def _spheres(st):
+    """(m, x, v, r, omega) of the spheres left and escaped at the end of the N-body phase."""
+    parts = [st.spheres] + ([st.escaped.spheres()] if len(st.escaped) else [])
+    parts = [p for p in parts if len(p)]
+    return tuple(np.concatenate([getattr(p, k) for p in parts]) for k in ("m", "x", "v", "r", "omega"))
+
+
+def _plot_inputs(scene, st, frags, agg) -> dict:
+    """What the plots need beside the fragments: the SFD's fit, the N-body history and (granular
+    contacts) the spheres of the largest aggregate."""
+    kw = {"fit": family.sfd_fit(frags, target_particle_diameter(scene, st)), "history": dict(st.history or {})}
+    if agg is not None:
+        _, x, _, r, _ = _spheres(st)
+        kw["members"] = (x[agg.labels == 0], r[agg.labels == 0])
+    return kw
 
 
 def _family_summary(scene, st, frags) -> dict:
@@ -452,12 +463,12 @@ def _contacts(scene, agg) -> dict:
             "largest_aggregate": agg.body(0)}
 
 
-def _write_outputs(out, frags, d):
+def _write_outputs(out, frags, d, plot_kw=None):
     """family.h5, the plots and last summary.json (rank 0; each atomically, so a file is there
     whole or not at all, and summary.json marks a finished analysis), and the largest remnant
     in the log."""
     _write_family(os.path.join(out, "family.h5"), frags, d)
-    _write_plots(out, frags)
+    _write_plots(out, frags, **(plot_kw or {}))
     _write_json(os.path.join(out, "summary.json"), d)
     lr = d["largest"]
     _log(f"largest remnant: M_lr/M_tot = {lr['mass_fraction']:.4f}, D = {lr['diameter']:.4g} m, "
@@ -467,7 +478,7 @@ def _write_outputs(out, frags, d):
          f"summary in {os.path.join(out, 'summary.json')}")
 
 
-def _write_plots(out, frags, only=None):
+def _write_plots(out, frags, only=None, **kw):
     """The plots (PLOTS; ``only`` these names) in ``out``: drawn in a temporary folder there,
     then each renamed into place. A plot that fails is logged, never costs the numbers."""
     import shutil
@@ -476,7 +487,7 @@ def _write_plots(out, frags, only=None):
     tmp = tempfile.mkdtemp(prefix=".plots.", dir=out)
     try:
         try:
-            write_plots(tmp, frags, os.path.join(out, "fragmentation.h5"))
+            write_plots(tmp, frags, os.path.join(out, "fragmentation.h5"), **kw)
         except Exception as e:  # plots are a convenience: never lose the numbers for them
             _log(f"plots skipped: {e} (a rerun of 'pyrotsph run' draws them again)")
         for name in os.listdir(tmp):

@@ -21,7 +21,7 @@ import shutil
 
 import numpy as np
 
-from .family.plots import PLOTS
+from .family.plots import GRANULAR_PLOTS, PLOTS
 from .scene import SceneError
 
 #: the sections of the scene the SPH phases depend on: the key of checkpoint.h5 (and so of
@@ -33,7 +33,7 @@ FRAGMENTATION = ("checkpoint.h5", "fragmentation.h5", "trajectory.h5md", "fragme
                  "fragment_[0-9][0-9][0-9][0-9].dump")
 NBODY = ("reaccumulated.h5", "nbody/")
 #: the analysis: summary.json is written last, so its presence marks a finished analysis
-ANALYSIS = ("family.h5",) + tuple(PLOTS) + ("summary.json",)
+ANALYSIS = ("family.h5",) + tuple(PLOTS) + tuple(GRANULAR_PLOTS) + ("summary.json",)
 STATIONARY = "stationary"
 WRITES = {"stabilize": STABILIZATION, "fragment": STABILIZATION + FRAGMENTATION,
           "run": STABILIZATION + FRAGMENTATION + NBODY + ANALYSIS + (STATIONARY + "/",)}
@@ -202,9 +202,11 @@ def clear(scene, command="run", out=None) -> list[str]:
 
 # --- completeness ---------------------------------------------------------------------------
 def missing(scene, out=None) -> list[str]:
-    """The analysis outputs (family.h5, the plots, summary.json) not in ``out``."""
+    """The analysis outputs (family.h5, the plots, summary.json) not in ``out`` (the granular
+    mode's plots only of a granular scene)."""
     out = os.path.expanduser(out or scene.output.dir)
-    return [n for n in ANALYSIS if not os.path.isfile(os.path.join(out, n))]
+    granular = scene.reaccumulation.enabled and scene.reaccumulation.contacts == "granular"
+    return [n for n in ANALYSIS if not os.path.isfile(os.path.join(out, n)) and (granular or n not in GRANULAR_PLOTS)]
 
 
 def missing_dumps(scene, out=None) -> list[str]:
@@ -425,7 +427,7 @@ class Results:
 
     @property
     def missing(self) -> list[str]:
-        return [n for n in ANALYSIS if not os.path.isfile(self._path(n))]
+        return missing(self.scene, self.dir)
 
     def __repr__(self):
         have = [n for n in ("summary.json", "family.h5", "fragmentation.h5", "reaccumulated.h5")

@@ -97,6 +97,18 @@ class ReaccumulationResult:
 
 
 # ---------------------------------------------------------------------------------------------
+def bound_to_largest(s: Spheres, G: float = G_SI) -> float:
+    """The mass [kg] of the spheres bound to the most massive one (two-body energy
+    |v - v_lr|^2 / 2 - G (M_lr + m) / |x - x_lr| < 0), itself included: the N-body history's
+    bound mass."""
+    if not len(s):
+        return 0.0
+    k = int(np.argmax(s.m))
+    d = np.linalg.norm(s.x - s.x[k], axis=1)
+    e = 0.5 * np.sum((s.v - s.v[k]) ** 2, axis=1) - G * (s.m[k] + s.m) / np.where(d > 0, d, 1.0)
+    return float(s.m[(d == 0) | (e < 0)].sum())
+
+
 def find_escapers(s: Spheres, escape_radius: float, G: float = G_SI, mode: str = "inside") -> np.ndarray:
     """Boolean mask of spheres farther than ``escape_radius`` from the centre of mass of ``s``
     and on unbound orbits.
@@ -627,7 +639,8 @@ def _chunk(run: _Run, loop: _Loop, cur: Spheres, bar):
     loop.next_dt = (gravity_time_step(cur, _accelerations(run.lmp), run.dt_factor, run.dt_max)
                     if (run.dt is None and run.gravity is not None and len(cur)) else None)
     loop.history.append(dict(t=loop.t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run,
-                             largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(loop.escaped),
+                             largest_mass=float(cur.m.max()) if len(cur) else 0.0,
+                             bound_mass=bound_to_largest(cur, run.G), escaped=len(loop.escaped),
                              merges=cnt["merges"], events=events))
     bar.set_postfix(spheres=len(cur), merges=int(cnt["merges"]), escaped=len(loop.escaped))
     if run.callback is not None:
