@@ -106,8 +106,8 @@ def test_an_interrupted_analysis_is_finished_by_the_rerun(tmp_path, monkeypatch,
     out = tmp_path / "out"
     real = experiment.write_plots
 
-    def ctrl_c(folder, frags, results):
-        real(folder, frags, results)  # drawn in the temporary folder ...
+    def ctrl_c(folder, frags, results, **kw):
+        real(folder, frags, results, **kw)  # drawn in the temporary folder ...
         raise KeyboardInterrupt  # ... and interrupted before they are in place
 
     with monkeypatch.context() as mp:
@@ -123,7 +123,8 @@ def test_an_interrupted_analysis_is_finished_by_the_rerun(tmp_path, monkeypatch,
     assert "analysis only" in capsys.readouterr().out
     assert outputs.missing(load_scene(a)) == []
     for n in outputs.ANALYSIS:
-        assert os.path.getsize(out / n) > 100, n
+        if n not in outputs.GRANULAR_PLOTS:  # hard contacts: no aggregate's shape
+            assert os.path.getsize(out / n) > 100, n
 
 
 def test_a_rerun_writes_only_what_is_missing(tmp_path, monkeypatch, capsys):
