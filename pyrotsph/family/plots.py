@@ -56,6 +56,14 @@ def write_plots(out, frags, results_file, *, fit=None, history=None, members=Non
         write_shape_plot(os.path.join(out, "remnant_shape.png"), *members)
 
 
+def _save(fig, path, dpi=120):
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def _slice(snap):
     """The particles of the equatorial slice (the impact plane z = 0): within one median
     smoothing length of the target's particles (type 1) of it."""
@@ -89,9 +97,7 @@ def write_sfd_plot(path, frags, fit=None):
     ax.set_ylabel("N(>=D)")
     ax.set_title("size-frequency distribution")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path, 120)
 
 
 def handoff_speeds(results_file) -> tuple[np.ndarray, np.ndarray, float]:
@@ -128,9 +134,7 @@ def write_ejecta_speed_plot(path, results_file):
     ax.set_ylabel("mass fraction faster than v")
     ax.set_title("ejecta speeds at the hand-off")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path, 120)
 
 
 def write_impact_plot(path, results_file, panels=4):
@@ -161,9 +165,7 @@ def write_impact_plot(path, results_file, panels=4):
             if j == len(snaps) - 1:
                 fig.colorbar(sc, ax=ax, label=lab)
     fig.suptitle("the impact over time: equatorial slices")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, 110)
 
 
 def write_nbody_plot(path, history):
@@ -188,9 +190,7 @@ def write_nbody_plot(path, history):
     ax2.set_ylabel("number")
     ax2.set_xlabel("t [h] since the hand-off")
     ax.set_title("the N-body phase over time")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path, 120)
 
 
 def write_shape_plot(path, x, r):
@@ -211,9 +211,7 @@ def write_shape_plot(path, x, r):
         ax.set_xlabel(f"axis {a + 1} [km]"), ax.set_ylabel(f"axis {b + 1} [km]")
     ext = 2 * np.abs(y).max(0) + 2 * np.max(r)
     fig.suptitle(f"largest remnant: {len(y)} spheres, extents {ext[0]:.3g} x {ext[1]:.3g} x {ext[2]:.3g} m")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, 110)
 
 
 def write_energy_plot(path, d):
@@ -239,6 +237,4 @@ def write_energy_plot(path, d):
     ax2.set_xlabel("t [s]")
     ax2.set_ylabel("(E - E0) / |E0|")
     ax2.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path, 120)
