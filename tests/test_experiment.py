@@ -151,6 +151,8 @@ def test_the_sfd_fit_starts_at_twice_the_runs_target_particle_size(rotating, sub
     assert fit["particle_diameter"] == pytest.approx(dp, rel=1e-12)
     assert fit["d_min"] == pytest.approx(2 * dp, rel=1e-12)
     again = analysis.sfd_fit(fam["diameter"], dp).to_dict()
+    units = again.pop("units")  # summary.json: in its one units map (schema 2)
+    assert all(s["units"][f"sfd.fit.{k}"] == u for k, u in units.items())
     assert fit == json.loads(json.dumps(again))
     assert fit["n_sizes"] == len(np.unique(fam["diameter"][1:][fam["diameter"][1:] >= 2 * dp]))
     assert (s["sfd"]["slope"] is None) == ("sfd.slope" in s["undefined"])
