@@ -24,7 +24,7 @@ from . import budgets, physics
 from .phases import end_state
 from .phases.handoff import handoff
 from .phases.nbody import Escaped, run_reaccumulation
-from .family.plots import PLOTS, write_plots
+from .family.plots import GRANULAR_PLOTS, PLOTS, write_plots
 from .phases.fragment import run_fragmentation
 from .engine.sph_output import read_diagnostics
 from .engine.sph_run import _comm, _log
@@ -114,13 +114,13 @@ def _complete(scene: Scene, d: dict, lost: list):
         return
     _log(f"results for this scene exist, but {', '.join(lost)} are missing: writing them again from "
          f"{os.path.join(out, end_state.FILENAME)} (nothing else is recomputed)")
-    frags, _ = _bodies(scene, state)
+    frags, agg = _bodies(scene, state)
     if _comm().rank == 0:
         if "family.h5" in lost:
             _write_family(os.path.join(out, "family.h5"), frags, d)
-        plots = [n for n in lost if n in PLOTS]
+        plots = [n for n in lost if n in PLOTS + GRANULAR_PLOTS]
         if plots:
-            _write_plots(out, frags, plots)
+            _write_plots(out, frags, plots, **_plot_inputs(scene, state, frags, agg))
     _comm().Barrier()
 
 
@@ -155,8 +155,9 @@ def _with_reference(d, d_ref, out):
     else:
         why = "the stationary reference ejected no mass (only the largest remnant is left)"
     d["ejected_mass_ratio"] = {"mu_ej": mu, "ejected_mass": m_ej, "ejected_mass_stationary": m_ref,
-                               "reference_dir": os.path.join(out, "stationary"),
-                               "units": {"mu_ej": "1", "ejected_mass": "kg", "ejected_mass_stationary": "kg"}}
+                               "reference_dir": os.path.join(out, "stationary")}
+    d["units"].update({"ejected_mass_ratio.mu_ej": "1", "ejected_mass_ratio.ejected_mass": "kg",
+                       "ejected_mass_ratio.ejected_mass_stationary": "kg"})
     d["undefined"].pop("ejected_mass_ratio", None)
     d["undefined"].pop("ejected_mass_ratio.mu_ej", None)
     if why:
@@ -299,22 +300,21 @@ def _analyse(scene, st, out):
     _add_run_records(d, scene, st)
     d["contacts"] = _contacts(scene, agg)
     t_an = time.perf_counter() - t0
-    d["wall_time_s"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
-                        "total": st.wall_sph + st.wall_nbody + t_an,
-                        "stabilization_cached": st.stabilization_cached}
-    d["units"].update({"wall_time_s": "s", "handoff.time_s": "s", "handoff.vaporised_removed_mass_kg": "kg",
-                       "reaccumulation.t_end": "s"})
+    d["wall_time"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
+                      "total": st.wall_sph + st.wall_nbody + t_an}
+    d["stabilization_cached"] = bool(st.stabilization_cached)
     for k, why in d["undefined"].items():
         _log(f"undefined: {k}: {why}")
     d["conservation"] = st.conservation
     if getattr(scene, "auto_log", None):
         d["auto"] = scene.auto_log
+    d = _schema(d)
     fit = (d.get("sfd") or {}).get("fit") or {}
     if fit.get("slope") is not None:
         _log(f"SFD slope {fit['slope']:.3g} +- {fit['slope_error'] or float('nan'):.2g} from {fit['n_sizes']} "
              f"sizes with D >= {fit['d_min']:.4g} m ({fit['multiple']:g} x the target particle size)")
     if comm.rank == 0:
-        _write_outputs(out, frags, d)
+        _write_outputs(out, frags, d, _plot_inputs(scene, st, frags, agg))
     comm.Barrier()
     return outputs.Summary(d)
 
@@ -322,19 +322,30 @@ def _analyse(scene, st, out):
 def _bodies(scene, st):
     """(fragments, aggregates or None) of the spheres left and escaped: granular contacts,
     aggregates of touching spheres (pyrotsph.family.aggregates); hard ones, the spheres."""
-    parts = [st.spheres] + ([st.escaped.spheres()] if len(st.escaped) else [])
-    parts = [p for p in parts if len(p)]
-    x = np.concatenate([p.x for p in parts])
-    v = np.concatenate([p.v for p in parts])
-    m = np.concatenate([p.m for p in parts])
-    r = np.concatenate([p.r for p in parts])
-    w = np.concatenate([p.omega for p in parts])
+    m, x, v, r, w = _spheres(st)
     if scene.reaccumulation.contacts == "granular":
         from .family.aggregates import aggregates
 
         agg, frags = aggregates(m, x, v, r, w)
         return frags, agg
     return family.fragments(m, x, v, radius=r, omega=w), None
+
+
+def _spheres(st):
+    """(m, x, v, r, omega) of the spheres left and escaped at the end of the N-body phase."""
+    parts = [st.spheres] + ([st.escaped.spheres()] if len(st.escaped) else [])
+    parts = [p for p in parts if len(p)]
+    return tuple(np.concatenate([getattr(p, k) for p in parts]) for k in ("m", "x", "v", "r", "omega"))
+
+
+def _plot_inputs(scene, st, frags, agg) -> dict:
+    """What the plots need beside the fragments: the SFD's fit, the N-body history and (granular
+    contacts) the spheres of the largest aggregate."""
+    kw = {"fit": family.sfd_fit(frags, target_particle_diameter(scene, st)), "history": dict(st.history or {})}
+    if agg is not None:
+        _, x, _, r, _ = _spheres(st)
+        kw["members"] = (x[agg.labels == 0], r[agg.labels == 0])
+    return kw
 
 
 def _family_summary(scene, st, frags) -> dict:
@@ -375,15 +386,69 @@ def _add_run_records(d: dict, scene, st):
     """The scene, its key, the hand-off and the reaccumulation's counters and budgets."""
     d["scene"] = scene.to_dict()
     d["scene_key"] = st.scene_key
-    d["handoff"] = {"time_s": st.handoff_time, "spheres": int(st.handoff["spheres"]),
-                    "vaporised_removed_count": st.removed.count, "vaporised_removed_mass_kg": st.removed.mass,
+    d["handoff"] = {"time": st.handoff_time, "spheres": int(st.handoff["spheres"]),
+                    "vaporised_removed_count": int(st.removed.count), "vaporised_removed_mass": st.removed.mass,
                     "mass_budget_error": st.handoff_mass_budget_error}
     if st.nbody_ran:
-        d["reaccumulation"] = {"counters": st.counters, "steps": st.steps, "t_end": st.t,
+        d["reaccumulation"] = {**_split_counters(st.counters), "steps": int(st.steps), "t_end": st.t,
                                "mass_budget_error": st.mass_budget_error, "escaped_count": len(st.escaped)}
     else:
         d["reaccumulation"] = None
         d["undefined"]["reaccumulation"] = "reaccumulation.enabled = false: the fragments are the hand-off spheres"
+
+
+#: summary.json's schema (docs/output.md, "summary.json"): its version, and the N-body phase's
+#: records by kind: counts (integers), measured quantities with their units, and the settings the
+#: phase ran with (granular contacts: the design of the contact model)
+SUMMARY_SCHEMA = 2
+COUNTS = ("merges", "bounces", "passes", "overlap_merges", "repels", "deferred", "stops", "contacts")
+QUANTITIES = {"absorbed_mass": "kg", "max_radius": "m", "reach": "m", "max_overlap": "1", "energy_initial": "J"}
+SETTINGS = {"youngs_modulus": "Pa", "design_speed": "m/s", "contact_time": "s", "dt_contact": "s",
+            "overlap_design": "1", "rolling_stiffness": "N/m", "viscoelastic": "1"}
+#: units of the keys of summary.json outside the family's parts (those carry theirs)
+RUN_UNITS = {"handoff.time": "s", "handoff.spheres": "1", "handoff.vaporised_removed_count": "1",
+             "handoff.vaporised_removed_mass": "kg", "handoff.mass_budget_error": "1",
+             "reaccumulation.steps": "1", "reaccumulation.t_end": "s", "reaccumulation.mass_budget_error": "1",
+             "reaccumulation.escaped_count": "1", "stabilization_cached": "1",
+             **{f"wall_time.{k}": "s" for k in ("sph_phases", "reaccumulation", "analysis", "total")},
+             **{f"reaccumulation.counters.{k}": "1" for k in COUNTS},
+             **{f"reaccumulation.quantities.{k}": u for k, u in QUANTITIES.items()},
+             **{f"reaccumulation.settings.{k}": u for k, u in SETTINGS.items()}}
+
+
+def _split_counters(c: dict) -> dict:
+    """The N-body phase's counters as counts (int), quantities and settings (SUMMARY_SCHEMA);
+    a name of none of them is a quantity."""
+    out = {"counters": {}, "quantities": {}, "settings": {}}
+    for k, v in c.items():
+        if k in COUNTS:
+            out["counters"][k] = int(round(float(v)))
+        else:
+            out["settings" if k in SETTINGS else "quantities"][k] = v
+    return out
+
+
+def _schema(d: dict) -> dict:
+    """summary.json in one convention: SI units, all in the top-level "units" (dotted key ->
+    unit; a "*" matches any name), no unit in a key's name; "schema" its version."""
+    units = {}
+
+    def lift(node, path):
+        if not isinstance(node, dict):
+            return
+        for k, u in (node.pop("units", None) or {}).items():
+            units[f"{path}{k}"] = u
+        for k, v in node.items():
+            if k not in ("scene", "auto"):
+                lift(v, f"{path}{k}.")
+
+    lift(d, "")
+    units.update(RUN_UNITS)
+    units["largest.period"] = units["spin_change.period_initial"] = units["spin_change.period_final"] = "s"
+    out = {"schema": SUMMARY_SCHEMA}
+    out.update({k: v for k, v in d.items() if k != "units"})
+    out["units"] = dict(sorted(units.items()))
+    return out
 
 
 def _contacts(scene, agg) -> dict:
@@ -398,12 +463,12 @@ def _contacts(scene, agg) -> dict:
             "largest_aggregate": agg.body(0)}
 
 
-def _write_outputs(out, frags, d):
+def _write_outputs(out, frags, d, plot_kw=None):
     """family.h5, the plots and last summary.json (rank 0; each atomically, so a file is there
     whole or not at all, and summary.json marks a finished analysis), and the largest remnant
     in the log."""
     _write_family(os.path.join(out, "family.h5"), frags, d)
-    _write_plots(out, frags)
+    _write_plots(out, frags, **(plot_kw or {}))
     _write_json(os.path.join(out, "summary.json"), d)
     lr = d["largest"]
     _log(f"largest remnant: M_lr/M_tot = {lr['mass_fraction']:.4f}, D = {lr['diameter']:.4g} m, "
@@ -413,7 +478,7 @@ def _write_outputs(out, frags, d):
          f"summary in {os.path.join(out, 'summary.json')}")
 
 
-def _write_plots(out, frags, only=None):
+def _write_plots(out, frags, only=None, **kw):
     """The plots (PLOTS; ``only`` these names) in ``out``: drawn in a temporary folder there,
     then each renamed into place. A plot that fails is logged, never costs the numbers."""
     import shutil
@@ -422,7 +487,7 @@ def _write_plots(out, frags, only=None):
     tmp = tempfile.mkdtemp(prefix=".plots.", dir=out)
     try:
         try:
-            write_plots(tmp, frags, os.path.join(out, "fragmentation.h5"))
+            write_plots(tmp, frags, os.path.join(out, "fragmentation.h5"), **kw)
         except Exception as e:  # plots are a convenience: never lose the numbers for them
             _log(f"plots skipped: {e} (a rerun of 'pyrotsph run' draws them again)")
         for name in os.listdir(tmp):

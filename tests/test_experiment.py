@@ -90,7 +90,7 @@ def test_mass_budget_with_sublimation(rotating, sub):
     vapour = sph["e"] > E_SUB
     assert vapour.sum() >= 1  # the sublimation cut does remove something here
     assert s["handoff"]["vaporised_removed_count"] == vapour.sum()
-    assert s["handoff"]["vaporised_removed_mass_kg"] == pytest.approx(sph["mass"][vapour].sum(), rel=1e-14)
+    assert s["handoff"]["vaporised_removed_mass"] == pytest.approx(sph["mass"][vapour].sum(), rel=1e-14)
     assert s["total_mass"] == pytest.approx(m_sph, rel=1e-14)  # was m_sph + vapour: counted twice
     assert fam["mass"].sum() + sph["mass"][vapour].sum() == pytest.approx(m_sph, rel=1e-13)
     assert s["largest"]["mass_fraction"] == pytest.approx(fam["mass"][0] / m_sph, rel=1e-14)
@@ -151,6 +151,8 @@ def test_the_sfd_fit_starts_at_twice_the_runs_target_particle_size(rotating, sub
     assert fit["particle_diameter"] == pytest.approx(dp, rel=1e-12)
     assert fit["d_min"] == pytest.approx(2 * dp, rel=1e-12)
     again = analysis.sfd_fit(fam["diameter"], dp).to_dict()
+    units = again.pop("units")  # summary.json: in its one units map (schema 2)
+    assert all(s["units"][f"sfd.fit.{k}"] == u for k, u in units.items())
     assert fit == json.loads(json.dumps(again))
     assert fit["n_sizes"] == len(np.unique(fam["diameter"][1:][fam["diameter"][1:] >= 2 * dp]))
     assert (s["sfd"]["slope"] is None) == ("sfd.slope" in s["undefined"])
@@ -214,7 +216,7 @@ def test_analyse_from_reaccumulated_h5_gives_the_same_summary(rotating, monkeypa
     d = experiment.analyse(out)
     after = summary(out)
     for s in (before, after, d):
-        s.pop("wall_time_s")
+        s.pop("wall_time")
     assert json.loads(json.dumps(d)) == after == before
 
 
@@ -265,7 +267,7 @@ def test_head_on_still_target_failed_analysis_and_rerun(tmp_path, cache, monkeyp
     assert s["spin_change"]["delta_omega"] == pytest.approx(fam["spin"][0, 2], rel=1e-14)
     assert s["total_mass"] == pytest.approx(sph["mass"].sum(), rel=1e-14)
     assert s["ejected"]["ejected_mass"] == pytest.approx(fam["mass"][1:].sum(), rel=1e-14)
-    assert s["handoff"]["vaporised_removed_mass_kg"] == 0.0
+    assert s["handoff"]["vaporised_removed_mass"] == 0.0
     assert s["ejected_mass_ratio"] is None and "ejected_mass_ratio" in s["undefined"]
     # a head-on impact into a still target brings no angular momentum: what the fragments carry
     # is the SPH phase's own drift (it does not conserve L exactly: measured 4e-3 of the
@@ -285,7 +287,7 @@ def test_head_on_still_target_failed_analysis_and_rerun(tmp_path, cache, monkeyp
     assert cli.main(["analyse", str(out)]) == 0
     again = summary(out)
     for x in (again, s):
-        x.pop("wall_time_s")
+        x.pop("wall_time")
     assert again == s
     assert cli.main(["analyse", str(tmp_path / "nothing")]) == 2
     assert "reaccumulated.h5: no such file" in capsys.readouterr().err

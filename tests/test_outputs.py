@@ -13,37 +13,13 @@ import pytest
 from pyrotsph import experiment, outputs
 from pyrotsph.cli import main
 from pyrotsph.scene import load_scene
+from tiny import tiny_scene
 
-SCENE = """
-name = "{name}"
-[target]
-diameter = 10e3
-particles = 60
-period_h = 3.0
-[impactor]
-diameter = 2000.0
-speed = {speed}
-gap = 0.3
-[stabilization]
-time = 2.0
-cache_dir = "{cache}"
-[numerics]
-end_time = 0.6
-theta = 0.7
-[reaccumulation]
-end_time = 600.0
-[output]
-dir = "{out}"
-snapshots = {snapshots}
-dump = {dump}
-"""
 
 
 def scene_file(tmp_path, name="a", speed=3000.0, snapshots=1, dump="false", out=None):
-    path = tmp_path / f"{name}_{snapshots}.toml"
-    path.write_text(SCENE.format(name=name, speed=speed, cache=tmp_path / "cache", out=out or tmp_path / "out",
-                                 snapshots=snapshots, dump=dump))
-    return path
+    return tiny_scene(tmp_path, f"{name}_{snapshots}.toml", name=name, speed=speed, snapshots=snapshots, dump=dump,
+                      out=out or tmp_path / "out")
 
 
 def listing(out):
@@ -130,8 +106,8 @@ def test_an_interrupted_analysis_is_finished_by_the_rerun(tmp_path, monkeypatch,
     out = tmp_path / "out"
     real = experiment.write_plots
 
-    def ctrl_c(folder, frags, results):
-        real(folder, frags, results)  # drawn in the temporary folder ...
+    def ctrl_c(folder, frags, results, **kw):
+        real(folder, frags, results, **kw)  # drawn in the temporary folder ...
         raise KeyboardInterrupt  # ... and interrupted before they are in place
 
     with monkeypatch.context() as mp:
@@ -147,7 +123,8 @@ def test_an_interrupted_analysis_is_finished_by_the_rerun(tmp_path, monkeypatch,
     assert "analysis only" in capsys.readouterr().out
     assert outputs.missing(load_scene(a)) == []
     for n in outputs.ANALYSIS:
-        assert os.path.getsize(out / n) > 100, n
+        if n not in outputs.GRANULAR_PLOTS:  # hard contacts: no aggregate's shape
+            assert os.path.getsize(out / n) > 100, n
 
 
 def test_a_rerun_writes_only_what_is_missing(tmp_path, monkeypatch, capsys):
