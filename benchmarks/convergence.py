@@ -1,0 +1,340 @@
+"""Resolution convergence (issue 22; docs/convergence.md): whole pipelines of the default scene
+(P = 3 h and its still twin, so mu_ej) and of the Q*_D case (10 km still basalt, head-on,
+Q/Q*_D = 1) against the particle count, flaw-seed ensembles at each N, and the cost per phase.
+
+    PY=.venv/bin/python; C=benchmarks/convergence.py
+    $PY $C run default 20000 --seed 1234 [--ranks 2]   # one row (skipped if it exists)
+    $PY $C queue [--upto 50000] [--ranks 2]            # every missing row of the plan, cheapest first
+    $PY $C table                                       # the tables of docs/convergence.md + figure
+
+Every row is an ordinary pyrotsph run with the scene defaults (only target.particles and
+numerics.seed change), kept in runs/convergence/<case>/ and appended to
+benchmarks/results/convergence/rows.jsonl with: the family (M_LR, M_ej, mu_ej, the LR spin
+change, the SFD slope, fragments above 2x the target particle size), the hand-off (mass above
+v_esc, kinetic energy), and the cost per phase (wall, CPU summed over ranks, peak RSS per rank
+over an empty LAMMPS instance), with the load average at start and end.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+RUNS = os.path.join(REPO, "runs", "convergence")
+ROWS = os.path.join(HERE, "results", "convergence", "rows.jsonl")
+DOC_FIG = os.path.join(REPO, "docs", "figures", "convergence.png")
+PY = sys.executable
+
+#: the plan: N -> flaw seeds of each case (the scene default seed is 1234)
+PLAN = {"default": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: [1234, 1235, 1236],
+                    50000: [1234, 1235], 100000: [1234], 200000: [1234]},
+        "qstar": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: [1234, 1235, 1236],
+                  50000: [1234, 1235], 100000: [1234]}}
+
+
+def case_name(case, n, seed):
+    return f"{case}_n{n}_s{seed}"
+
+
+def scene_dict(case, n, seed):
+    """The scene of one row: the default experiment (inputs/default.toml) or the Q*_D case,
+    with target.particles = n and numerics.seed = seed; everything else the defaults."""
+    import tomllib
+
+    out = os.path.join(RUNS, case_name(case, n, seed))
+    if case == "default":
+        with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
+            d = tomllib.load(f)
+    elif case == "qstar":
+        d = {"target": {"diameter": 10e3, "period_h": 0.0},
+             "impactor": {"q_ratio": 1.0, "speed": 5000.0, "angle_deg": 0.0},
+             "numerics": {"end_time": 10.0}}
+    else:
+        raise SystemExit(f"convergence: case: expected default or qstar, got {case!r}")
+    d["name"] = case_name(case, n, seed)
+    d.setdefault("target", {})["particles"] = int(n)
+    d.setdefault("numerics", {})["seed"] = int(seed)
+    d["output"] = {"dir": out, "snapshots": 2, "dump": False}
+    d["stabilization"] = {**d.get("stabilization", {}), "cache_dir": os.path.join(RUNS, "cache")}
+    return d
+
+
+# --- the worker (inside mpirun) -----------------------------------------------------------------
+
+def _usage(comm):
+    """(CPU seconds summed over ranks, peak RSS [bytes] of each rank) so far."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = comm.allreduce(ru.ru_utime + ru.ru_stime)
+    return cpu, comm.allgather(ru.ru_maxrss * 1024)
+
+
+def _worker(case, n, seed, path):
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401  (the analysis plots: part of the start-up, not of N)
+
+    from pyrotsph.engine.lmp import new_lammps
+    from pyrotsph.experiment import run_experiment, stationary_scene
+    from pyrotsph.phases import run_fragmentation, stabilized_target
+    from pyrotsph.scene import scene_from_dict
+
+    new_lammps().close()  # the empty start-up: Python, the modules, LAMMPS and the plugin loaded
+    cpu0, rss0 = _usage(comm)
+
+    scene = scene_from_dict(scene_dict(case, n, seed))
+    twins = [("still", stationary_scene(scene)), ("main", scene)] if scene.target.period_h else [("main", scene)]
+    cost = {}
+    for tag, sc in twins:
+        marks = [("start", time.perf_counter(), *_usage(comm))]
+        _, info = stabilized_target(sc, workdir=sc.output.dir, progress=False)
+        marks.append(("stabilization", time.perf_counter(), *_usage(comm)))
+        run_fragmentation(sc, progress=False)
+        marks.append(("fragmentation", time.perf_counter(), *_usage(comm)))
+        run_experiment(sc, progress=False, stationary_reference=(tag == "main" and len(twins) == 2))
+        marks.append(("reaccumulation+analysis", time.perf_counter(), *_usage(comm)))
+        cost[tag] = {b[0]: {"wall_s": b[1] - a[1], "cpu_s": b[2] - a[2],
+                            "peak_rss_over_empty_bytes": [int(r - r0) for r, r0 in zip(b[3], rss0)]}
+                     for a, b in zip(marks, marks[1:])}
+        cost[tag]["stabilization"]["cached"] = bool(info.get("cached"))
+    if comm.rank == 0:
+        with open(path, "w") as f:
+            json.dump({"cost": cost, "ranks": comm.size, "empty_rss_bytes": rss0}, f)
+
+
+# --- one row ------------------------------------------------------------------------------------
+
+def _observables(out, D, v_imp):
+    """The family (summary.json) and the hand-off (fragmentation.h5's last snapshot)."""
+    sys.path.insert(0, os.path.join(HERE, "reference"))
+    import states
+
+    s = json.load(open(os.path.join(out, "summary.json")))
+    st = states.load_state(os.path.join(out, "fragmentation.h5"))
+    ho = states.handoff_observables(st, target_radius=0.5 * D, impact_speed=v_imp)
+    vcm = (st["m"][:, None] * st["v"]).sum(0) / st["m"].sum()
+    fit = s["sfd"]["fit"]
+    return {"M_LR": s["largest"]["mass_fraction"], "M_ej": s["ejected"]["ejected_fraction"],
+            "mu_ej": (s.get("ejected_mass_ratio") or {}).get("mu_ej"),
+            "delta_omega": s["spin_change"]["delta_omega"], "omega_initial": s["spin_change"]["omega_initial"],
+            "P_LR_h": s["largest"]["period"] / 3600.0,
+            "sfd_slope": fit.get("slope"), "sfd_slope_error": fit.get("slope_error"),
+            "n_fragments_resolved": fit.get("n_fragments"), "n_fragments": s["n_fragments"],
+            "handoff_mass_above_vesc": ho["mass_above_1vesc"],
+            "handoff_kinetic_energy_J": float(0.5 * (st["m"] * ((st["v"] - vcm) ** 2).sum(1)).sum())}
+
+
+def run_row(case, n, seed, ranks):
+    name = case_name(case, n, seed)
+    if any(r["case"] == name for r in read_rows()):
+        print(f"convergence: {name} exists, skipped", flush=True)
+        return
+    d = scene_dict(case, n, seed)
+    os.makedirs(d["output"]["dir"], exist_ok=True)
+    costf = os.path.join(d["output"]["dir"], "cost.json")
+    load0, t0 = os.getloadavg(), time.time()
+    mpirun = os.path.join(os.path.dirname(PY), "mpirun")
+    cmd = ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), "_worker", case,
+                                                                  str(n), str(seed), costf]
+    with open(os.path.join(d["output"]["dir"], "run.log"), "w") as log:
+        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+    if rc != 0:
+        raise SystemExit(f"convergence: {name} failed ({rc}), see {d['output']['dir']}/run.log")
+    cost = json.load(open(costf))
+    main = d["output"]["dir"]
+    row = {"case": name, "scene": case, "N_requested": n, "seed": seed, "ranks": ranks,
+           "wall_s": time.time() - t0, "load": [load0[0], os.getloadavg()[0]], "version": _git_version(),
+           "cost": cost["cost"], "empty_rss_bytes": cost["empty_rss_bytes"],
+           "main": _observables(main, d["target"].get("diameter", 10e3), d["impactor"]["speed"])}
+    import h5py
+
+    with h5py.File(os.path.join(main, "fragmentation.h5"), "r") as f:
+        row["N_particles"] = int(np.count_nonzero(f["snapshots/0000/type"][()] == 1))
+    if case == "default":
+        row["still"] = _observables(os.path.join(main, "stationary"), 10e3, d["impactor"]["speed"])
+    os.makedirs(os.path.dirname(ROWS), exist_ok=True)
+    with open(ROWS, "a") as f:
+        f.write(json.dumps(row, separators=(",", ":")) + "\n")
+    print(json.dumps({k: row[k] for k in ("case", "wall_s", "load")} | {"M_LR": row["main"]["M_LR"]}), flush=True)
+
+
+def _git_version():
+    r = subprocess.run(["git", "-C", REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return r.stdout.strip() or "unknown"
+
+
+def read_rows():
+    if not os.path.exists(ROWS):
+        return []
+    return [json.loads(line) for line in open(ROWS) if line.strip()]
+
+
+def queue(upto, ranks, cases):
+    jobs = sorted((n, case, s) for case in cases for n, seeds in PLAN[case].items() if n <= upto for s in seeds)
+    for n, case, s in jobs:
+        run_row(case, n, s, ranks)
+
+
+# --- the tables ---------------------------------------------------------------------------------
+
+KEYS = [("M_LR", "M_LR/M_tot"), ("M_ej", "M_ej/M_tot"), ("mu_ej", "mu_ej"), ("delta_omega", "Δω [rad/s]"),
+        ("sfd_slope", "SFD slope"), ("n_fragments_resolved", "fragments ≥ 2 d_p"),
+        ("handoff_mass_above_vesc", "hand-off mass > v_esc"), ("handoff_kinetic_energy_J", "hand-off KE [J]")]
+
+
+def ensemble(rows, key, body="main"):
+    """{N: (mean, standard error or nan, count)} of one observable over the seeds."""
+    by = {}
+    for r in rows:
+        v = r.get(body, {}).get(key)
+        if v is not None:
+            by.setdefault(r["N_requested"], []).append(float(v))
+    return {n: (float(np.mean(v)), float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan"), len(v))
+            for n, v in sorted(by.items())}
+
+
+def richardson(ns, f):
+    """Observed order p and the extrapolated value from the three finest points, f(h) = f* + C h^p
+    with h = N^(-1/3); None where the differences do not shrink monotonically."""
+    if len(ns) < 3:
+        return None
+    h = np.asarray(ns[-3:], dtype=float) ** (-1.0 / 3.0)
+    f1, f2, f3 = f[-3:]
+    d1, d2 = f2 - f1, f3 - f2
+    if d1 == 0 or d1 * d2 <= 0 or abs(d2) >= abs(d1):
+        return None
+    from scipy.optimize import brentq
+
+    g = lambda p: (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - d1 / d2
+    try:
+        p = brentq(g, 0.05, 8.0)
+    except ValueError:
+        return None
+    C = d2 / (h[2] ** p - h[1] ** p)
+    return {"order": float(p), "extrapolated": float(f3 - C * h[2] ** p)}
+
+
+def table(args):
+    rows = read_rows()
+    lines = []
+    for case in ("default", "qstar"):
+        rs = [r for r in rows if r["scene"] == case]
+        if not rs:
+            continue
+        bodies = ["main", "still"] if case == "default" else ["main"]
+        for body in bodies:
+            lines.append(f"\n**{case}{' (' + ('P = 3 h' if body == 'main' else 'still twin') + ')' if case == 'default' else ''}**"
+                         " — mean ± standard error over the flaw seeds (n seeds)\n")
+            ns = sorted({r["N_requested"] for r in rs})
+            lines.append("| observable | " + " | ".join(f"{n // 1000}k" for n in ns) + " | order p | Richardson |")
+            lines.append("|---|" + "---|" * (len(ns) + 2))
+            for key, label in KEYS:
+                e = ensemble(rs, key, body)
+                if not e:
+                    continue
+                cells = []
+                for n in ns:
+                    if n in e:
+                        m, se, c = e[n]
+                        cells.append(f"{m:.4g}" + (f" ± {se:.2g}" if se == se else "") + f" ({c})")
+                    else:
+                        cells.append("")
+                rk = richardson(sorted(e), [e[n][0] for n in sorted(e)])
+                lines.append(f"| {label} | " + " | ".join(cells) + " | " +
+                             (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else "not monotone | |"))
+        # cost per phase of the main body, first seed
+        lines.append(f"\n**{case}: cost per phase** (seed 1234; wall / CPU summed over ranks; peak RSS over the empty start-up, all ranks)\n")
+        lines.append("| N | ranks | load | stabilisation | fragmentation | reaccumulation + analysis | peak RSS / particle |")
+        lines.append("|---|---|---|---|---|---|---|")
+        walls = {}
+        for r in sorted(rs, key=lambda r: r["N_requested"]):
+            if r["seed"] != 1234:
+                continue
+            c = r["cost"]["main"]
+            cell = lambda ph: (f"{c[ph]['wall_s']:.0f} s / {c[ph]['cpu_s']:.0f} s" +
+                               (" (cached)" if c[ph].get("cached") else ""))
+            peak = max(sum(c[ph]["peak_rss_over_empty_bytes"]) for ph in c)
+            npart = r.get("N_particles") or r["N_requested"]
+            lines.append(f"| {r['N_requested']} | {r['ranks']} | {r['load'][0]:.1f}-{r['load'][1]:.1f} | {cell('stabilization')} | "
+                         f"{cell('fragmentation')} | {cell('reaccumulation+analysis')} | {peak / npart:.0f} B |")
+            for ph in c:
+                if not c[ph].get("cached"):
+                    walls.setdefault(ph, []).append((r["N_requested"], c[ph]["wall_s"]))
+        for ph, pts in walls.items():
+            if len(pts) >= 2:
+                x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+                lines.append(f"\nwall time of {ph} ∝ N^{np.polyfit(x, y, 1)[0]:.2f} ({len(pts)} points)")
+    text = "\n".join(lines)
+    print(text)
+    if args.figure:
+        _figure(rows)
+
+
+def _figure(rows):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [("M_LR", "M_LR/M_tot"), ("M_ej", "M_ej/M_tot"), ("mu_ej", "mu_ej"), ("handoff_mass_above_vesc", "hand-off mass > v_esc")]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.4))
+    for ax, (k, label) in zip(axes, keys):
+        for case, body, mk in (("default", "main", "o"), ("default", "still", "s"), ("qstar", "main", "^")):
+            e = ensemble([r for r in rows if r["scene"] == case], k, body)
+            if e:
+                ns = sorted(e)
+                ax.errorbar(ns, [e[n][0] for n in ns], yerr=[0 if e[n][1] != e[n][1] else e[n][1] for n in ns],
+                            marker=mk, capsize=3, label=f"{case} {body}")
+        ax.set_xscale("log")
+        ax.set_xlabel("N (target particles)")
+        ax.set_title(label)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(DOC_FIG), exist_ok=True)
+    fig.savefig(DOC_FIG, dpi=110)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("case", choices=sorted(PLAN))
+    r.add_argument("n", type=int)
+    r.add_argument("--seed", type=int, default=1234)
+    r.add_argument("--ranks", type=int, default=2)
+    q = sub.add_parser("queue")
+    q.add_argument("--upto", type=int, default=50000)
+    q.add_argument("--ranks", type=int, default=2)
+    q.add_argument("--cases", default="default,qstar")
+    t = sub.add_parser("table")
+    t.add_argument("--figure", action="store_true")
+    w = sub.add_parser("_worker")
+    w.add_argument("case")
+    w.add_argument("n", type=int)
+    w.add_argument("seed", type=int)
+    w.add_argument("path")
+    a = ap.parse_args(argv)
+    if a.cmd == "run":
+        run_row(a.case, a.n, a.seed, a.ranks)
+    elif a.cmd == "queue":
+        queue(a.upto, a.ranks, a.cases.split(","))
+    elif a.cmd == "table":
+        table(a)
+    else:
+        _worker(a.case, a.n, a.seed, a.path)
+
+
+if __name__ == "__main__":
+    main()
