@@ -63,7 +63,11 @@ def fast_scene(tmp, **over):
     d = {"name": "fast", "target": {"diameter": 2 * R, "particles": 400, "period_h": 3.0},
          "impactor": {"diameter": 2500.0, "speed": 8000.0, "angle_deg": 30.0, "gap": 1.0},
          "stabilization": {"enabled": False, "cache_dir": str(tmp / "cache")},
-         "numerics": {"end_time": 0.35, "theta": 0.7},
+         # the numerics these tests were measured with (the library's defaults before they became
+         # the default experiment's, scene.DEFAULT_NUMERICS): their steps give the chunks and
+         # checkpoints the interruptions count on
+         "numerics": {"end_time": 0.35, "theta": 0.7, "scheme": "pc", "energy": "standard", "cd": 0.2,
+                      "gravity_reuse": 0.0},
          "output": {"dir": str(tmp / "out"), "snapshots": 2, "dump": False, "checkpoint_every": 1e-3}}
     for k, v in over.items():
         d.setdefault(k, {}).update(v)
