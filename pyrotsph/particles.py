@@ -91,17 +91,71 @@ def hcp_lattice(lo, hi, dx):
     return p[keep]
 
 
+def fcc_ball(radius, dx, centre="site"):
+    """The points of a face-centred cubic lattice (nearest-neighbour distance dx [m], cubic axes
+    along x, y, z) within ``radius`` [m] of the origin, which is a lattice site (``centre`` =
+    "site") or an octahedral hole ("hole", the centre of a cubic cell's edge).
+
+    The points are (i, j, k) s with s = dx / sqrt 2 and i + j + k even (site) or odd (hole), so
+    the set is mapped onto itself, bit for bit, by every mirror x -> -x, y -> -y, z -> -z and
+    every exchange of axes (the cube's 48 symmetries): an impact at +phi and its twin at -phi
+    (impactor position y -> -y, physics.impact_geometry) see mirror-image lattices."""
+    parity = {"site": 0, "hole": 1}[centre]
+    s = dx / np.sqrt(2.0)
+    m = int(np.floor(radius / s)) + 1
+    j, k = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1), indexing="ij")
+    rows = []
+    for i in range(-m, m + 1):  # one plane x = i s at a time: memory of the ball, not of its cube
+        keep = ((i + j + k) % 2 == parity) & ((i * i + j * j + k * k) * (s * s) <= radius * radius)
+        rows.append(np.stack([np.full(np.count_nonzero(keep), i), j[keep], k[keep]], axis=1))
+    return np.concatenate(rows) * s
+
+
+def _fcc_spacing(radius, n_target):
+    """(dx [m], centre) of the fcc ball (fcc_ball) that holds the count nearest n_target. The
+    squared norms q = i^2 + j^2 + k^2 of the points are integers, even about a site and odd about
+    a hole, so the count steps at u^2 = q (u = radius / s): take the shell q* whose cumulative
+    count is nearest n_target and put the surface halfway to the next shell of its parity,
+    u^2 = q* + 1 (no point within round-off of it)."""
+    m = int(np.ceil((n_target * 3.0 / (2.0 * np.pi)) ** (1.0 / 3.0) * 1.2)) + 2  # u ~ (3 n / 2 pi)^(1/3)
+    j, k = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1), indexing="ij")
+    best = None
+    for centre, parity in (("site", 0), ("hole", 1)):
+        per_q = np.zeros(m * m, np.int64)  # points per squared norm q < m^2 (complete shells)
+        for i in range(-m, m + 1):
+            q = i * i + j * j + k * k
+            per_q += np.bincount(q[((i + j + k) % 2 == parity) & (q < m * m)], minlength=m * m)
+        shells = np.flatnonzero(per_q)
+        cum = np.cumsum(per_q[shells])
+        at = int(np.argmin(np.abs(cum - n_target)))
+        if best is None or abs(cum[at] - n_target) < best[0]:
+            best = (abs(cum[at] - n_target), int(shells[at]), centre)
+    _, q_star, centre = best
+    return np.sqrt(2.0) * radius / np.sqrt(q_star + 1.0), centre
+
+
+#: the lattices a sphere can be cut from (target.lattice)
+LATTICES = ("hcp", "fcc", "cubic")
+
+
 def sphere(radius, n_target, rho0, center=(0.0, 0.0, 0.0), eta=ETA_H, lattice="hcp"):
     """A homogeneous sphere of about n_target particles: positions, equal masses rho0 V/N and
-    h = eta (V/N)^(1/3)."""
+    h = eta (V/N)^(1/3). ``lattice``: "hcp" (the default; not symmetric under y -> -y), "fcc"
+    (fcc_ball: mirror-symmetric about every axis plane through its centre, and the count nearest
+    n_target that such a ball can hold) or "cubic" (simple cubic, cell-centred)."""
+    if lattice not in LATTICES:
+        raise ValueError(f"sphere: lattice must be one of {', '.join(LATTICES)}, got {lattice!r}")
     vol = 4.0 / 3.0 * np.pi * radius**3
-    # spacing so that the packing holds n_target particles (hcp: volume per particle dx^3/sqrt 2)
     per = vol / n_target
-    dx = (per * np.sqrt(2.0)) ** (1.0 / 3.0) if lattice == "hcp" else per ** (1.0 / 3.0)
-    gen = hcp_lattice if lattice == "hcp" else cubic_lattice
-    pts = gen([-radius - dx] * 3, [radius + dx] * 3, dx)
-    pts = pts - pts.mean(axis=0)
-    pts = pts[np.einsum("ij,ij->i", pts, pts) <= radius * radius]
+    if lattice == "fcc":
+        pts = fcc_ball(radius, *_fcc_spacing(radius, n_target))
+    else:
+        # spacing so that the packing holds n_target particles (hcp: volume per particle dx^3/sqrt 2)
+        dx = (per * np.sqrt(2.0)) ** (1.0 / 3.0) if lattice == "hcp" else per ** (1.0 / 3.0)
+        gen = hcp_lattice if lattice == "hcp" else cubic_lattice
+        pts = gen([-radius - dx] * 3, [radius + dx] * 3, dx)
+        pts = pts - pts.mean(axis=0)
+        pts = pts[np.einsum("ij,ij->i", pts, pts) <= radius * radius]
     n = len(pts)
     per = vol / n
     return Particles(x=pts + np.asarray(center, float), m=rho0 * per, h=eta * per ** (1.0 / 3.0),

@@ -35,14 +35,15 @@ def _sound_speed(scene) -> float:
 
 
 def particle_counts(scene) -> dict:
-    """SPH particles of the target (the hcp lattice cut to the sphere, as the run builds it) and
+    """SPH particles of the target (its lattice cut to the sphere, as the run builds it) and
     of the impactor (max(n_density, min_particles), its own lattice: pyrotsph.phases.fragment),
     with the particle volumes' h [m]."""
     from .particles import ETA_H, sphere
 
     rho0, R = scene.material.rho0, 0.5 * scene.target.diameter
     exact = scene.target.particles <= EXACT_COUNT_UP_TO
-    n_t = len(sphere(R, scene.target.particles, rho0)) if exact else int(scene.target.particles)
+    lat = scene.target.lattice
+    n_t = len(sphere(R, scene.target.particles, rho0, lattice=lat)) if exact else int(scene.target.particles)
     v_t = math.pi / 6.0 * scene.target.diameter**3
     out = {"target": n_t, "target_exact": exact, "target_h_m": ETA_H * (v_t / n_t) ** (1 / 3),
            "impactor": 0, "impactor_h_m": None}
@@ -55,7 +56,7 @@ def particle_counts(scene) -> dict:
         elif n > 1:  # as impactor_particles: ask the lattice until it holds >= n
             n_ask = n
             while True:
-                got = len(sphere(0.5 * d_imp, n_ask, rho0))
+                got = len(sphere(0.5 * d_imp, n_ask, rho0, lattice=lat))
                 if got >= n:
                     break
                 n_ask = int(math.ceil(n_ask * 1.02)) + 1

@@ -26,6 +26,7 @@ except ImportError:  # pragma: no cover
     import tomli as tomllib
 
 from . import physics
+from .particles import LATTICES
 
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$")
 
@@ -129,6 +130,9 @@ class Target:
     spin_fraction: float | None = None  # alternatively: omega / omega_crit
     spin_axis: tuple = (0.0, 0.0, 1.0)
     frame: str = "inertial"  # or "corotating"
+    # the lattice the sphere is cut from (particles.sphere; the impactor's too): "hcp", or "fcc"
+    # (mirror-symmetric: the +phi and -phi impacts see mirror images; docs/convergence.md) or "cubic"
+    lattice: str = "hcp"
 
     def validate(self, path="target"):
         self.diameter = _num(f"{path}.diameter", self.diameter, 0, 1e7, lo_open=True)  # <= 10,000 km
@@ -141,6 +145,7 @@ class Target:
             self.spin_fraction = _num(f"{path}.spin_fraction", self.spin_fraction, 0, 2.0)
         self.spin_axis = _vec3(f"{path}.spin_axis", self.spin_axis)
         _choice(f"{path}.frame", self.frame, ("inertial", "corotating"))
+        _choice(f"{path}.lattice", self.lattice, LATTICES)
 
     def omega(self, rho0: float) -> float:
         """Spin rate [rad/s]."""

@@ -61,7 +61,7 @@ def first_contact_time(a: Particles, b: Particles) -> float:
 def impactor_particles(scene: Scene, target: Particles) -> Particles:
     """The impactor placed by the method's geometry (section 3.1), in the scene's frame.
 
-    impactor_count() particles on its own hcp lattice with its own h = 1.3 (V/N)^(1/3) and equal
+    impactor_count() particles on its own lattice (the target's kind, target.lattice) with its own h = 1.3 (V/N)^(1/3) and equal
     masses (total = the sphere's mass), moving with the impact velocity. One particle
     (min_particles = 1 and smaller than a target spacing) gets the target's h. It is set back along
     its velocity so that the first pair within h_i + h_j comes exactly at scene.contact_time()
@@ -75,7 +75,7 @@ def impactor_particles(scene: Scene, target: Particles) -> Particles:
     if n > 1:
         n_ask = n
         while True:  # the lattice cut to the sphere holds about n_ask: ask until it holds >= n
-            p = sphere(0.5 * d_imp, n_ask, rho0, center=geo.position)
+            p = sphere(0.5 * d_imp, n_ask, rho0, center=geo.position, lattice=scene.target.lattice)
             if len(p) >= n:
                 break
             n_ask = int(math.ceil(n_ask * 1.02)) + 1

@@ -20,9 +20,9 @@ from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _from_state, _log, _pro
 
 
 def target_particles(scene: Scene) -> Particles:
-    """The target sphere (hcp lattice), in the scene's frame: spinning if inertial."""
+    """The target sphere (on its lattice, target.lattice), in the scene's frame: spinning if inertial."""
     R = 0.5 * scene.target.diameter
-    p = sphere(R, scene.target.particles, scene.material.rho0)
+    p = sphere(R, scene.target.particles, scene.material.rho0, lattice=scene.target.lattice)
     p.type[:] = 1
     p.e[:] = scene.material.initial_energy
     if scene.target.frame == "inertial":
@@ -39,7 +39,10 @@ def _cache_path(scene: Scene) -> str:
     mat = dict(d["material"])
     if not mat.get("initial_energy"):  # a field added later: its default keeps the old keys
         mat.pop("initial_energy", None)
-    sub = {"material": mat, "target": d["target"], "version": __version__,
+    tgt = dict(d["target"])
+    if tgt.get("lattice") == "hcp":  # the same for target.lattice
+        tgt.pop("lattice")
+    sub = {"material": mat, "target": tgt, "version": __version__,
            "stabilization": {k: d["stabilization"][k] for k in ("enabled", "time", "delta", "tolerance")},
            "numerics": {k: d["numerics"][k] for k in ("courant", "cd", "scheme", "energy", "scale_rho", "scale_e",
                                                       "scale_S", "scale_D", "av_alpha", "av_beta",

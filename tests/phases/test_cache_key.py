@@ -35,6 +35,7 @@ SPECIAL = {("target", "period_h"): [{"period_h": 2.5}, {"period_h": None, "spin_
            ("target", "spin_fraction"): [{"period_h": None, "spin_fraction": 0.5}],
            ("target", "spin_axis"): [{"spin_axis": [0.0, 0.2, 1.0]}],
            ("target", "frame"): [{"frame": "corotating"}],
+           ("target", "lattice"): [{"lattice": "fcc"}, {"lattice": "cubic"}],
            ("impactor", "diameter"): [{"diameter": 1200.0}],
            ("impactor", "q_ratio"): [{"diameter": None, "q_ratio": 0.3}],
            ("numerics", "preset"): [{"preset": "reference"}],
