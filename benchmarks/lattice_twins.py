@@ -29,17 +29,17 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(REPO, "benchmarks", "results", "lattice_twins.jsonl")
 
 
-def scene(lattice, particles, angle, seed, out, end_time=8.0):
+def scene(lattice, particles, angle, seed, out, end_time=8.0, period_h=0.0):
     from pyrotsph.scene import scene_from_dict
 
     return scene_from_dict({
         "name": f"twin_{lattice}_{particles}_{angle:g}_{seed}",
-        "target": {"diameter": 10e3, "particles": particles, "period_h": 0.0, "lattice": lattice},
+        "target": {"diameter": 10e3, "particles": particles, "period_h": period_h, "lattice": lattice},
         "impactor": {"q_ratio": 0.1, "speed": 5000.0, "angle_deg": angle},
         "stabilization": {"time": 60.0, "delta": 0.05, "tolerance": 1e-3,
                           "cache_dir": os.path.join(out, "cache")},
         "numerics": {"preset": "balanced", "end_time": end_time, "seed": seed},
-        "output": {"dir": os.path.join(out, f"{lattice}_{particles}_{angle:+g}_{seed}"), "snapshots": 1,
+        "output": {"dir": os.path.join(out, f"{lattice}_{particles}_{angle:+g}_{seed}_P{period_h:g}"), "snapshots": 1,
                    "dump": False}})
 
 
@@ -86,26 +86,28 @@ def stabilisation_relaxation(sc) -> dict:
 
 
 def report(path=RESULTS):
+    """The markdown tables of docs/convergence.md ("Lattice handedness") from the results file."""
     rows = [json.loads(line) for line in open(path)]
-    keys = sorted({(r["lattice"], r["particles_asked"]) for r in rows if "omega_LR_z" in r})
-    for lat, n in keys:
-        sel = [r for r in rows if r.get("lattice") == lat and r.get("particles_asked") == n and "omega_LR_z" in r]
+    print("| lattice | N asked (made) | seeds | omega(+45) mean, sd over seeds [rad/s] | asymmetry a per seed [%] "
+          "| mean (w(+) + w(-)) / 2 [rad/s] |\n|---|---|---|---|---|---|")
+    for lat, n in sorted({(r["lattice"], r["particles_asked"]) for r in rows if "omega_LR_z" in r}):
         by_seed = {}
-        for r in sel:
-            by_seed.setdefault(r["seed"], {})[r["angle"]] = r
-        plus = [s[45.0]["omega_LR_z"] for s in by_seed.values() if 45.0 in s]
-        pairs = [(s[45.0], s[-45.0]) for s in by_seed.values() if 45.0 in s and -45.0 in s]
-        print(f"{lat} N={n}: seeds {sorted(by_seed)}")
-        for a, b in pairs:
-            print(f"  seed {a['seed']}: omega(+45) {a['omega_LR_z']:+.4e}  omega(-45) {b['omega_LR_z']:+.4e}  "
-                  f"sum/2 {0.5 * (a['omega_LR_z'] + b['omega_LR_z']):+.3e}  M_LR {a['M_LR']:.4f} | {b['M_LR']:.4f}  "
-                  f"Lz_t {a['Lz_target']:+.4e} | {b['Lz_target']:+.4e}")
-        if len(plus) > 1:
-            print(f"  omega(+45) over seeds: mean {np.mean(plus):+.4e} sd {np.std(plus, ddof=1):.3e}")
+        for r in rows:
+            if r.get("lattice") == lat and r.get("particles_asked") == n and "omega_LR_z" in r:
+                by_seed.setdefault(r["seed"], {})[r["angle"]] = r
+        pairs = [(s[45.0], s[-45.0]) for _, s in sorted(by_seed.items()) if 45.0 in s and -45.0 in s]
+        wp = np.array([a["omega_LR_z"] for a, _ in pairs])
+        wm = np.array([b["omega_LR_z"] for _, b in pairs])
+        asym = np.abs(wp + wm) / (np.abs(wp) + np.abs(wm))
+        sd = f"{np.std(wp, ddof=1):.2g}" if len(wp) > 1 else "-"
+        print(f"| {lat} | {n} ({pairs[0][0]['n_target']}) | {len(pairs)} | {wp.mean():.4g}, {sd} | "
+              + ", ".join(f"{100 * x:.2f}" for x in asym) + f" | {np.mean(0.5 * (wp + wm)):+.2g} |")
+    print("\n| lattice | N | P [h] | rms displacement / spacing | outer 20 % | max | rms rho/rho0 - 1 | "
+          "mean rho/rho0 - 1 | rms abs(v - v_rot) / v_ref | stopped at [s] |\n|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "rms_disp" in r:
-            print(f"stabilisation {r['lattice']} N={r['particles_asked']}: " + ", ".join(
-                f"{k} {r[k]:.3g}" for k in ("rms_disp", "rms_disp_outer", "max_disp", "rms_drho", "mean_drho", "measure", "time")))
+            print(f"| {r['lattice']} | {r['particles_asked']} | {r.get('period_h', 0.0):g} | " + " | ".join(
+                f"{r[k]:.3g}" for k in ("rms_disp", "rms_disp_outer", "max_disp", "rms_drho", "mean_drho", "measure", "time")) + " |")
 
 
 def main(argv=None):
@@ -117,13 +119,14 @@ def main(argv=None):
     ap.add_argument("--end-time", type=float, default=8.0)
     ap.add_argument("--out", default=os.path.join(REPO, "out", "lattice_twins"))
     ap.add_argument("--stabilisation", action="store_true", help="only the stabilisation's relaxation")
+    ap.add_argument("--period-h", type=float, default=0.0, help="the target's spin period (with --stabilisation)")
     ap.add_argument("--results", default=RESULTS)
     ap.add_argument("--report", action="store_true")
     a = ap.parse_args(argv)
     if a.report:
         return report(a.results)
-    sc = scene(a.lattice, a.particles, a.angle, a.seed, a.out, a.end_time)
-    row = ({"lattice": a.lattice, "particles_asked": a.particles, **stabilisation_relaxation(sc)}
+    sc = scene(a.lattice, a.particles, a.angle, a.seed, a.out, a.end_time, a.period_h)
+    row = ({"lattice": a.lattice, "particles_asked": a.particles, "period_h": a.period_h, **stabilisation_relaxation(sc)}
            if a.stabilisation else twin_case(sc))
     print(json.dumps(row))
     with open(a.results, "a") as f:
