@@ -68,7 +68,8 @@ def twin_case(sc) -> dict:
 
 
 def stabilisation_relaxation(sc) -> dict:
-    """How far the stabilisation moved the lattice: rms and max displacement / spacing, rms
+    """How far the stabilisation moved the lattice (turned by the rigid rotation omega t of a
+    spinning target): rms and max displacement / spacing, rms
     density deviation / rho0, and the diagnostics' last rms |v - v_rot| / v_ref."""
     from pyrotsph.phases.stabilize import stabilized_target, target_particles
 
@@ -76,7 +77,13 @@ def stabilisation_relaxation(sc) -> dict:
     p, info = stabilized_target(sc, workdir=sc.output.dir, progress=False)
     dx = float((p0.m[0] / sc.material.rho0) ** (1 / 3))
     assert len(p) == len(p0)  # the stabilised state comes in atom-ID order, the lattice's
-    d = np.linalg.norm(p.x - p0.x, axis=1) / dx
+    w = np.asarray(sc.omega, float)  # the lattice turned with the body's rigid rotation over the phase
+    x0 = p0.x
+    if np.linalg.norm(w) > 0:
+        from scipy.spatial.transform import Rotation
+
+        x0 = Rotation.from_rotvec(w * info["time"]).apply(p0.x)
+    d = np.linalg.norm(p.x - x0, axis=1) / dx
     r = np.linalg.norm(p0.x, axis=1) / (0.5 * sc.target.diameter)
     return {"rms_disp": float(np.sqrt(np.mean(d**2))), "max_disp": float(d.max()),
             "rms_disp_outer": float(np.sqrt(np.mean(d[r > 0.8] ** 2))),
