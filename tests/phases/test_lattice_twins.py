@@ -8,7 +8,8 @@ stabilisation and 8 s of SPH (benchmarks/lattice_twins.py, the same scene). Meas
 and 1000 (hcp) target particles, flaw seeds 1-4: the asymmetry a = |w(+) + w(-)| / (|w(+)| + |w(-)|)
 is 0.44, 0.37, 0.37, 0.93 % on fcc (the seed spread of w(+45): sd 0.66 % of its mean, so a ~ 0.5 %
 is the noise of two independent flaw draws), and 6.2, 6.2, 7.0, 6.2 % on hcp (|w(-45)| > |w(+45)|
-for every seed: the lattice, not the flaws). Seed 1 here.
+for every seed: the lattice, not the flaws; at 2000 and 4000 particles 15-17 % and 21 %, with
+|w(+45)| the larger at 2000: the sign depends on where the impact meets the lattice). Seed 1 here.
 """
 import os
 
