@@ -125,6 +125,14 @@ def granular_setup(datafile: str) -> list[str]:
              "newton on", "comm_modify vel yes", f"read_data {path_arg(datafile, 'datafile')}", "group gr_live union all", "fix GR_FLAG all property/atom i_nb_escape", "neigh_modify every 1 delay 0 check yes"])
 
 
+def granular_restart(restart: str) -> list[str]:
+    """What :func:`granular_setup` sets, from a LAMMPS restart file of a granular run (atoms,
+    groups, box, newton and the contact histories of pair granular; the escape flag's fix is
+    defined again with its ID to take its values back)."""
+    return ["atom_modify map array sort 0 0.0", f"read_restart {path_arg(restart, 'restart')}", "comm_modify vel yes",
+            "fix GR_FLAG all property/atom i_nb_escape", "neigh_modify every 1 delay 0 check yes"]
+
+
 def granular_pair(*, youngs_modulus: float, poisson_ratio: float, restitution: float, friction: float,
                   rolling_stiffness: float, rolling_friction: float, twisting: bool, cohesion: float = 0.0,
                   viscoelastic: float | None = None) -> list[str]:

@@ -39,9 +39,10 @@ import numpy as np
 
 from ..engine import commands
 from .handoff import Spheres, write_nbody_data
-from ..engine.lmp import integer, num
-from .nbody import (G_SI, Escaped, ReaccumulationResult, _gather_spheres, _mass_radius_90, _remove_workdir,
-                    find_escapers, lammps_and_workdir, time_step)
+from ..engine.lmp import integer, num, path_arg
+from .nbody import (CHECKPOINT_VERSION, G_SI, Escaped, ReaccumulationResult, _arrays, _fingerprint, _gather_spheres,
+                    _mass_radius_90, _read_npz, _receding_escapers, _remove_workdir, _write_npz, find_escapers,
+                    lammps_and_workdir, save_result)
 from ..scene import Granular, Reaccumulation
 
 #: Hertz: the contact time of a head-on collision is 2.94 delta_max / v (Johnson 1985, Sect. 11.4)
@@ -160,17 +161,91 @@ def _delete(lmp, ids: set):
     lmp.command("group gr_gone delete")
 
 
-def _neighbours(lmp, cur: Spheres, step: float, skin):
-    """Skin (4 v_max dt, at least 5 % of the median radius), bins as wide as the reach (at most
-    200^3; nsq for few spheres or a flat set) and the time step."""
-    vmax = float(np.max(np.linalg.norm(cur.v - cur.momentum / cur.mass, axis=1)))
-    sk = float(skin) if skin is not None else max(4.0 * vmax * step, 0.05 * float(np.median(cur.r)))
-    reach = 2.0 * float(cur.r.max()) + sk
+#: look-ahead of the step rule [median radii]: pairs closer than this (gap) are the candidate
+#: contacts of the next chunk, and a chunk lasts at most the time two spheres at the fastest
+#: sphere's speed need to close it
+LOOK_AHEAD = 2.0
+#: the neighbour skin, between these fractions of the median radius (2 v_max dt within them)
+SKIN_MIN, SKIN_MAX = 0.05, 0.5
+
+
+def _pairs_near(s: Spheres, gap: float):
+    """(i, j, overlap [m]) of the pairs whose surfaces are closer than ``gap`` [m] (overlap < 0: apart)."""
+    from scipy.spatial import cKDTree
+
+    if len(s) < 2:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    pairs = cKDTree(s.x).query_pairs(2.0 * float(s.r.max()) + gap, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = s.r[i] + s.r[j] - np.linalg.norm(s.x[j] - s.x[i], axis=1)
+    keep = d > -gap
+    return i[keep], j[keep], d[keep]
+
+
+def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_per_contact: float, *,
+                 a_max: float = 0.0, dt_max: float = 10.0, skin: float | None = None) -> dict:
+    """The granular time step of the next chunk for spheres ``s`` (docs/granular.md, "Time step"),
+    ``a_max`` [m/s^2] the largest acceleration of a sphere now:
+
+    * horizon: the chunk lasts at most the time T in which two spheres at the fastest speed
+      v_max (relative to the centre of mass) and acceleration a_max close a gap of LOOK_AHEAD
+      median radii (2 v_max T + a_max T^2 = look-ahead): no pair farther apart touches within it.
+    * contacts: every pair in contact or closer than the look-ahead, with its overlap d and its
+      approach speed w = max(0, -dv.n) (for a pair apart, w^2 + 4 a_max gap: what falling through
+      the gap can add); its largest overlap if it keeps approaching is
+      d_max^(5/2) = d^(5/2) + (15/16) m* w^2 / (E* sqrt(R*)) (Hertz energy), its normal stiffness
+      there k = 2 E* sqrt(R* d_max), its contact time t_c = pi sqrt(m* / k) (the half period of the
+      contact's oscillation; for a fresh head-on impact 0.78 of Hertz's 2.94 d_max / w). The step
+      is the smallest t_c / ``steps_per_contact``: a resting contact under a light load is soft and
+      long, a fast impact or a heavily loaded contact short.
+    * free flight: no sphere moves more than half the neighbour skin in a step, skin / (2 v_hi),
+      v_hi = v_max + a_max T (the skin is 2 v_hi dt_contact within SKIN_MIN..SKIN_MAX median radii
+      unless given), so LAMMPS's lists never let a contact start unseen.
+
+    Returns dt, dt_contact, dt_flight, skin, horizon (T [s]), contacts (pairs overlapping) and
+    the stiffest pair's t_c."""
+    e_star = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
+    r_med = float(np.median(s.r))
+    look = LOOK_AHEAD * r_med
+    vmax = float(np.max(np.linalg.norm(s.v - s.momentum / s.mass, axis=1))) if len(s) > 1 else 0.0
+    a = max(float(a_max), 0.0)
+    if a > 0:
+        horizon = (math.sqrt(4.0 * vmax**2 + 4.0 * a * look) - 2.0 * vmax) / (2.0 * a)
+    else:
+        horizon = look / (2.0 * vmax) if vmax > 0 else math.inf
+    i, j, d = _pairs_near(s, look)
+    t_c = math.inf
+    if len(i):
+        n = s.x[j] - s.x[i]
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        w2 = np.maximum(-np.einsum("ij,ij->i", s.v[j] - s.v[i], n), 0.0) ** 2 + 4.0 * a * np.maximum(-d, 0.0)
+        m_eff = s.m[i] * s.m[j] / (s.m[i] + s.m[j])
+        r_eff = s.r[i] * s.r[j] / (s.r[i] + s.r[j])
+        d_max = (np.maximum(d, 0.0) ** 2.5 + 15.0 / 16.0 * m_eff * w2 / (e_star * np.sqrt(r_eff))) ** 0.4
+        live = d_max > 0
+        if live.any():
+            k = 2.0 * e_star * np.sqrt(r_eff[live] * d_max[live])
+            t_c = float(np.min(np.pi * np.sqrt(m_eff[live] / k)))
+    dt_contact = t_c / float(steps_per_contact)
+    v_hi = vmax + a * min(horizon, dt_max * 1e3)
+    if skin is None:
+        skin = min(max(2.0 * v_hi * min(dt_contact, dt_max), SKIN_MIN * r_med), SKIN_MAX * r_med)
+    dt_flight = float(skin) / (2.0 * v_hi) if v_hi > 0 else math.inf
+    dt = float(min(dt_contact, dt_flight, dt_max))
+    return dict(dt=dt, dt_contact=dt_contact, dt_flight=dt_flight, skin=float(skin), horizon=float(horizon),
+                contacts=int(np.count_nonzero(d > 0)), t_contact=t_c)
+
+
+def _neighbours(lmp, cur: Spheres, skin: float, step: float):
+    """Skin, bins as wide as the reach (at most 200^3; nsq for few spheres or a flat set) and the time step."""
+    reach = 2.0 * float(cur.r.max()) + skin
     ext = np.ptp(cur.x, axis=0)
     if len(cur) <= 256 or float(ext.min()) < reach / 50.0:
-        lmp.command(f"neighbor {num(sk, 'skin')} nsq")
+        lmp.command(f"neighbor {num(skin, 'skin')} nsq")
     else:
-        lmp.command(f"neighbor {num(sk, 'skin')} bin")
+        lmp.command(f"neighbor {num(skin, 'skin')} bin")
         lmp.command(f"neigh_modify binsize {num(max(reach, float(ext.max()) / 200.0), 'binsize')}")
     lmp.command(f"timestep {num(step, 'dt')}")
 
@@ -196,20 +271,32 @@ def design(s: Spheres, g: Granular, G: float = G_SI) -> dict:
 
 @dataclasses.dataclass
 class _GranularRun:
-    """One granular run: what the chunk loop reads (SI units, times in s) and what it changes."""
+    """One granular run: what the chunk loop reads (SI units, times in s) and what it changes
+    (what a checkpoint holds)."""
 
     lmp: object
+    comm: object
     G: float
     gravity: str | None
     dt: float | None
+    dt_max: float
+    step_scale: float
     chunk: int
     skin: float | None
     escape_energy: str
+    escape_early: bool
     r_esc: float
+    r_early: float
+    t_end: float
     des: dict  # design(): E, time step, ...
+    g: Granular
     merging: bool  # fix rotsph/merge is on
     callback: object
     mass_initial: float
+    checkpoint: str | None = None
+    checkpoint_every: float = 600.0
+    fp: str = ""  # fingerprint of the hand-off spheres
+    history_path: str | None = None
     escaped: Escaped = dataclasses.field(default_factory=Escaped)
     history: list = dataclasses.field(default_factory=list)
     t: float = 0.0
@@ -217,67 +304,84 @@ class _GranularRun:
     chunks: int = 0
     wall: float = 0.0
     e_initial: float | None = None  # energy before the first chunk [J]
+    a_max: float = 0.0  # the largest acceleration at the end of the last chunk [m/s^2]
+    merges_before: float = 0.0  # mergers of the runs before a resume
+    t_ck: float = 0.0  # wall clock of the last checkpoint
 
 
 def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = None, G: float = G_SI,
                  gravity: str | None = "tree", theta: float = 0.5, order: int = 2, separate_overlaps: bool = True,
-                 dt: float | None = None, chunk: int = 2000, escape_radius: float | None = None,
-                 escape_energy: str = "inside", skin: float | None = None,
-                 workdir: str | None = None, screen: bool = False, log: str | None = None, lmp=None,
-                 callback=None, merge: dict | None = None) -> ReaccumulationResult:
+                 dt: float | None = None, dt_max: float = 10.0, step_scale: float = 1.0, chunk: int = 2000,
+                 escape_radius: float | None = None, escape_energy: str = "inside", escape_early: bool = True,
+                 skin: float | None = None, checkpoint: str | None = None, checkpoint_every: float = 600.0,
+                 resume: bool = True, result: str | None = None, history: str | None = None,
+                 progress: bool = False, workdir: str | None = None, screen: bool = False, log: str | None = None,
+                 lmp=None, callback=None, merge: dict | None = None) -> ReaccumulationResult:
     """Soft-sphere reaccumulation of ``spheres`` from t = 0 to ``t_end`` [s]; see the module docstring.
 
     granular: contact settings (:class:`pyrotsph.scene.Granular`, default basalt boulders).
     gravity: "tree" (``theta``, multipole ``order``), "direct" or None. separate_overlaps: apply
-    :func:`separate` first (the hand-off). dt [s]: fixed step (default from :func:`design`, capped
-    by the hard-sphere step of :func:`pyrotsph.phases.nbody.time_step`, chosen before every chunk of at
-    most ``chunk`` steps). Escapes as in :func:`pyrotsph.phases.nbody.run_reaccumulation` (between
-    chunks, :func:`pyrotsph.phases.nbody.find_escapers`). Returns a
-    :class:`pyrotsph.phases.nbody.ReaccumulationResult` whose ``counters`` hold the design (E, contact
-    time, ...) and ``history`` per chunk also the total energy (kinetic + gravity, J) and the
-    largest overlap / radius at the chunk's end.
+    :func:`separate` first (the hand-off). dt [s]: fixed step; default :func:`contact_step` (the
+    stiffest active or imminent contact's time / ``steps_per_contact``, and the free flight of the
+    fastest sphere against the skin; at most ``dt_max``), times ``step_scale`` (0.5: the step
+    halved), chosen before every chunk of at most ``chunk`` steps. Escapes as in
+    :func:`pyrotsph.phases.nbody.run_reaccumulation` (between chunks, :func:`find_escapers`;
+    escape_early: also the unbound spheres beyond 2 r90 that recede from the centre of mass and
+    from the largest sphere). Returns a :class:`pyrotsph.phases.nbody.ReaccumulationResult` whose
+    ``counters`` hold the design (E, contact time, ...) and ``history`` per chunk also the step's
+    parts, the total energy (kinetic + gravity, J), the largest overlap / radius, the largest
+    aggregate's mass and spheres (contact graph), the bound mass and the number of aggregates.
+
+    checkpoint: path (.npz) of a checkpoint written every ``checkpoint_every`` wall seconds (with
+    the LAMMPS restart file ``<checkpoint>.<step>.restart`` beside it, which holds the contact
+    histories); a run that finds a valid one for the same spheres continues from it to the same
+    answer (``resume=False`` ignores it). result: path where the final state is written
+    (:func:`pyrotsph.phases.nbody.save_result`). history: path of a CSV file of the history
+    (rewritten at every checkpoint and at the end). progress: a tqdm bar on rank 0.
 
     merge: with ``granular.merge``, the tests of fix rotsph/merge: ``f_v``, ``f_w`` and the
     ``overlap`` mode of overlapping pairs that are not contacts (a merger's new overlaps), defaults
     those of :class:`pyrotsph.scene.Reaccumulation` (4, 1, pass). Absorbed spheres are deleted
-    between chunks; ``counters["merges"]`` counts the mergers.
+    between chunks; ``counters["merges"]`` counts the mergers. (The fix's memory of the contacts
+    it has judged is not in the restart file: a resumed merging run judges them again.)
     """
-    g = _check(spheres, t_end, granular, gravity, dt, chunk)
+    g = _check(spheres, t_end, granular, gravity, dt, chunk, dt_max, step_scale, checkpoint_every)
     mk = _merge_settings(merge) if g.merge else None
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
     s0 = separate(spheres) if separate_overlaps else spheres
     des = design(s0, g, G)
+    fp = _fingerprint(spheres)
+    ck = _load_checkpoint(checkpoint, fp) if (checkpoint and resume and comm.rank == 0) else None
+    ck = comm.bcast(ck, root=0)  # rank 0's reading decides for all
     lmp, own, workdir, tmpdir = lammps_and_workdir(lmp, workdir, "pyrotsph_gr_", screen=screen, log=log)
     datafile = os.path.join(workdir, "granular_start.data")
-    if comm.rank == 0:
-        os.makedirs(workdir, exist_ok=True)
-        write_nbody_data(datafile, s0)
-    comm.Barrier()
+    if ck is None:
+        if comm.rank == 0:
+            os.makedirs(workdir, exist_ok=True)
+            write_nbody_data(datafile, s0)
+        comm.Barrier()
     r90 = _mass_radius_90(s0)
-    _set_up(lmp, datafile, g, des, mk, G=G, gravity=gravity, theta=theta, order=order)
-    run = _GranularRun(lmp=lmp, G=G, gravity=gravity, dt=dt, chunk=chunk, skin=skin, escape_energy=escape_energy,
-                       r_esc=float(escape_radius) if escape_radius is not None else 5.0 * r90, des=des,
-                       merging=mk is not None, callback=callback, mass_initial=float(_gather_spheres(lmp).m.sum()))
-    _remove_escapers(run, _gather_spheres(lmp))
-    tol = 1e-12 * float(t_end)
-    while run.t < float(t_end) - tol:
-        cur = _gather_spheres(lmp)
-        if len(cur) < 1:
-            break
-        _chunk(run, cur, float(t_end))
-    final = _gather_spheres(lmp)
-    merges = float(lmp.extract_fix("gr_merge", 0, 1, 0)) if mk is not None else 0.0
-    if own:
-        lmp.close()
-    _remove_workdir(comm, tmpdir, datafile)
-    return ReaccumulationResult(spheres=final, escaped=run.escaped, counters=_result_counters(run, final, merges),
-                                t=run.t, steps=run.steps, chunks=run.chunks, wall=run.wall,
-                                mass_initial=run.mass_initial, history=run.history)
+    _set_up(lmp, datafile if ck is None else ck[0]["restart"], g, des, mk, G=G, gravity=gravity, theta=theta,
+            order=order, restart=ck is not None)
+    run = _GranularRun(lmp=lmp, comm=comm, G=G, gravity=gravity, dt=dt, dt_max=float(dt_max),
+                       step_scale=float(step_scale), chunk=chunk, skin=skin, escape_energy=escape_energy,
+                       escape_early=bool(escape_early),
+                       r_esc=float(escape_radius) if escape_radius is not None else 5.0 * r90, r_early=2.0 * r90,
+                       t_end=float(t_end), des=des, g=g, merging=mk is not None, callback=callback,
+                       mass_initial=float(s0.m.sum()), checkpoint=checkpoint,
+                       checkpoint_every=float(checkpoint_every), fp=fp, history_path=history)
+    if ck is None:
+        _remove_escapers(run, _gather_spheres(lmp), early=False)
+    else:
+        _resume(run, ck, checkpoint)
+    _log_plan(run)
+    final = _chunks(run, progress)
+    return _finish(run, final, own=own, tmpdir=tmpdir, datafile=datafile, result=result)
 
 
-def _check(spheres, t_end, granular, gravity, dt, chunk) -> Granular:
+def _check(spheres, t_end, granular, gravity, dt, chunk, dt_max, step_scale, checkpoint_every) -> Granular:
     """The validated contact settings; ValueError for a bad argument."""
     g = Granular() if granular is None else granular
     if isinstance(g, dict):
@@ -291,8 +395,14 @@ def _check(spheres, t_end, granular, gravity, dt, chunk) -> Granular:
         raise ValueError(f"gravity: 'tree', 'direct' or None, got {gravity!r}")
     if dt is not None and not (float(dt) > 0):
         raise ValueError(f"dt: must be > 0 s, got {dt!r}")
+    if not (float(dt_max) > 0):
+        raise ValueError(f"dt_max: must be > 0 s, got {dt_max!r}")
+    if not (0 < float(step_scale) <= 1):
+        raise ValueError(f"step_scale: must be in (0, 1], got {step_scale!r}")
     if int(chunk) < 1:
         raise ValueError(f"chunk: must be >= 1 step, got {chunk!r}")
+    if not (float(checkpoint_every) >= 0):
+        raise ValueError(f"checkpoint_every: must be >= 0 s, got {checkpoint_every!r}")
     return g
 
 
@@ -308,12 +418,15 @@ def _merge_settings(merge: dict | None) -> dict:
     return mk
 
 
-def _set_up(lmp, datafile: str, g: Granular, des: dict, mk: dict | None, *, G, gravity, theta, order):
-    """Read the spheres and set up contacts, gravity, integration and (mk) merging."""
+def _set_up(lmp, datafile: str, g: Granular, des: dict, mk: dict | None, *, G, gravity, theta, order,
+            restart: bool = False):
+    """Read the spheres (a data file, or with ``restart`` a LAMMPS restart file with the contact
+    histories) and set up contacts, gravity, integration and (mk) merging."""
     # brick decomposition, not balanced: with newton on (commands.granular_setup) comm_style tiled
     # cannot reverse-communicate the contact history, and shifting the brick cuts between chunks
     # (balance shift) moved 2-rank runs away from 1 rank by 3e-5 in velocity (4e-12 without)
-    cmds = commands.granular_setup(datafile) + ["variable gr_esc atom i_nb_escape>0"]
+    setup = commands.granular_restart(datafile) if restart else commands.granular_setup(datafile)
+    cmds = setup + ["variable gr_esc atom i_nb_escape>0"]
     cmds += commands.granular_pair(youngs_modulus=des["youngs_modulus"], poisson_ratio=g.poisson_ratio,
                                    restitution=g.restitution, friction=g.friction,
                                    rolling_stiffness=des["rolling_stiffness"], rolling_friction=g.rolling_friction,
@@ -332,9 +445,12 @@ def _energy(run: _GranularRun, cur: Spheres) -> float:
     return kinetic_energy(cur) + u
 
 
-def _remove_escapers(run: _GranularRun, cur: Spheres) -> Spheres:
-    """Record and delete the escaping spheres of ``cur``; returns the spheres left."""
+def _remove_escapers(run: _GranularRun, cur: Spheres, *, early: bool) -> Spheres:
+    """Record and delete the escaping spheres of ``cur`` (early: also the receding unbound ones
+    beyond 2 r90, as in the hard-sphere phase); returns the spheres left."""
     out = find_escapers(cur, run.r_esc, run.G, run.escape_energy)
+    if early and len(cur) > 1:
+        out |= _receding_escapers(cur, run.r_early, run.G)
     if out.any():
         run.escaped.add(cur.take(out), run.t)
         _delete(run.lmp, set(cur.id[out].tolist()))
@@ -342,35 +458,101 @@ def _remove_escapers(run: _GranularRun, cur: Spheres) -> Spheres:
     return cur
 
 
-def _chunk_size(run: _GranularRun, cur: Spheres, t_end: float) -> tuple[float, int]:
-    """(time step [s], steps) of the next chunk, which ends at t_end at the latest."""
-    des = run.des
-    if run.dt is not None:
-        step = float(run.dt)
-    else:  # never longer than the hard-sphere step
-        step = min(des["dt"], time_step(cur, run.G, 0.05) if len(cur) > 1 else des["dt"])
-    left = t_end - run.t
-    n = max(int(min(int(run.chunk), math.ceil(left / step - 1e-9))), 1)
+def bodies(s: Spheres, tol: float = 0.01) -> tuple[np.ndarray, int]:
+    """Labels of the connected sets of the contact graph |x_i - x_j| <= (1 + tol) (r_i + r_j) (the
+    aggregates of :mod:`pyrotsph.family.aggregates`) and their number."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    i, j, d = _pairs_near(s, 0.0)
+    if len(i):
+        keep = np.linalg.norm(s.x[j] - s.x[i], axis=1) <= (1.0 + tol) * (s.r[i] + s.r[j])
+        i, j = i[keep], j[keep]
+    n = len(s)
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    k, labels = connected_components(graph, directed=False)
+    return labels, int(k)
+
+
+def _body_stats(run: _GranularRun, cur: Spheres) -> dict:
+    """The largest aggregate's mass and spheres, the number of aggregates and the bound mass
+    (the spheres that :func:`find_escapers` does not call unbound at any distance)."""
+    if len(cur) == 0:
+        return dict(lr_mass=0.0, lr_spheres=0, aggregates=0, bound_mass=0.0)
+    labels, k = bodies(cur)
+    mass = np.bincount(labels, weights=cur.m, minlength=k)
+    big = int(np.argmax(mass))
+    unbound = find_escapers(cur, 0.0, run.G, "inside") if len(cur) > 1 else np.zeros(1, bool)
+    return dict(lr_mass=float(mass[big]), lr_spheres=int(np.count_nonzero(labels == big)), aggregates=k,
+                bound_mass=float(cur.m[~unbound].sum()))
+
+
+def _chunk_size(run: _GranularRun, cur: Spheres) -> tuple[float, int, dict]:
+    """(time step [s], steps, the step's parts) of the next chunk, which ends at t_end at the latest."""
+    g = run.g
+    rule = contact_step(cur, run.des["youngs_modulus"], g.poisson_ratio, g.steps_per_contact, a_max=run.a_max,
+                        dt_max=run.dt_max, skin=run.skin)
+    step = float(run.dt) if run.dt is not None else run.step_scale * rule["dt"]
+    n_max = int(min(int(run.chunk), max(1, math.floor(rule["horizon"] / step * (1 + 1e-12)))))
+    left = run.t_end - run.t
+    n = max(int(min(n_max, math.ceil(left / step - 1e-9))), 1)
     if n * step > left:
         step = left / n
-    return step, n
+    return step, n, rule
 
 
-def _chunk(run: _GranularRun, cur: Spheres, t_end: float):
+def _chunks(run: _GranularRun, progress: bool) -> Spheres:
+    """Chunks until t_end (or one sphere left); returns the spheres left."""
+    bar = _bar(run, progress)
+    run.t_ck = _time.perf_counter()
+    tol = 1e-12 * run.t_end
+    while True:
+        cur = _gather_spheres(run.lmp)
+        if run.t >= run.t_end - tol or len(cur) < 1:
+            break
+        _chunk(run, cur, bar)
+    bar.close()
+    return cur
+
+
+def _bar(run: _GranularRun, enabled: bool):
+    """A tqdm bar in simulated seconds on rank 0; its ETA (postfix) is from the recent chunks'
+    simulated time per wall second (the step changes during the phase, so the mean rate since the
+    start would mislead)."""
+    from ..engine.sph_run import _progress
+
+    bar = _progress(run.t_end, "granular", enabled)
+    if hasattr(bar, "bar_format"):
+        bar.bar_format = "{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}{postfix}]"
+    bar.update(run.t)
+    return bar
+
+
+def eta(history: list, t_end: float, recent: int = 5) -> float:
+    """Wall seconds left at the rate of the last ``recent`` chunks (simulated s per wall s)."""
+    last = history[-recent:]
+    sim = sum(h["dt"] * h["steps"] for h in last)
+    wall = sum(h["wall"] for h in last)
+    if not last or sim <= 0:
+        return float("nan")
+    return (t_end - last[-1]["t"]) * wall / sim
+
+
+def _chunk(run: _GranularRun, cur: Spheres, bar):
     """One chunk: step and length, neighbours, the run; then the absorbed and escaping spheres
-    leave and the chunk is recorded."""
+    leave and the chunk is recorded (history, progress, callback, checkpoint)."""
     lmp = run.lmp
-    step, n = _chunk_size(run, cur, t_end)
-    _neighbours(lmp, cur, step, run.skin)
-    if run.e_initial is None:  # the energy at the start (run 0 evaluates the gravity)
+    if run.e_initial is None:  # the energy and the forces at the start (run 0 evaluates them)
+        _neighbours(lmp, cur, SKIN_MIN * float(np.median(cur.r)), 1.0)
         lmp.command("run 0 post no")
         run.e_initial = _energy(run, cur)
+        run.a_max = _a_max(lmp)
+    step, n, rule = _chunk_size(run, cur)
+    _neighbours(lmp, cur, rule["skin"], step)
     s_before = int(lmp.get_thermo("step"))
     n_start = len(cur)
     t0 = _time.perf_counter()
     lmp.command(f"run {integer(n, 'steps')}")
-    w_run = _time.perf_counter() - t0
-    run.wall += w_run
     done = int(lmp.get_thermo("step")) - s_before
     run.t += done * step
     run.steps += done
@@ -379,13 +561,166 @@ def _chunk(run: _GranularRun, cur: Spheres, t_end: float):
         lmp.command("delete_atoms group gr_dead compress no")
     cur = _gather_spheres(lmp)
     en = _energy(run, cur)
-    cur = _remove_escapers(run, cur)
+    run.a_max = _a_max(lmp)
+    cur = _remove_escapers(run, cur, early=run.escape_early)
     ov = overlaps(cur)
-    run.history.append(dict(t=run.t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run, energy=en,
-                            max_overlap=float(ov.max()) if len(ov) else 0.0, contacts=int(len(ov)),
-                            largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(run.escaped)))
+    merges = _merges(run)
+    w_run = _time.perf_counter() - t0
+    run.wall += w_run
+    h = dict(t=run.t, dt=step, steps=done, n_start=n_start, n=len(cur), wall=w_run, energy=en,
+             dt_contact=rule["dt_contact"], dt_flight=rule["dt_flight"], skin=rule["skin"],
+             max_overlap=float(ov.max()) if len(ov) else 0.0, contacts=int(len(ov)),
+             largest_mass=float(cur.m.max()) if len(cur) else 0.0, escaped=len(run.escaped), merges=merges)
+    h.update(_body_stats(run, cur))
+    run.history.append(h)
+    left = eta(run.history, run.t_end)
+    bar.update(done * step)
+    bar.set_postfix(spheres=len(cur), merged=int(merges), escaped=len(run.escaped), dt=f"{step:.3g}",
+                    eta=_hms(left))
     if run.callback is not None:
         run.callback(run.history[-1], lmp)
+    if run.checkpoint and _time.perf_counter() - run.t_ck >= run.checkpoint_every:
+        _write_checkpoint(run, cur)
+
+
+def _a_max(lmp) -> float:
+    """The largest |f| / m of the spheres [m/s^2] (all ranks)."""
+    from mpi4py import MPI
+
+    nlocal = lmp.extract_global("nlocal")
+    f = lmp.numpy.extract_atom("f")[:nlocal]
+    m = lmp.numpy.extract_atom("rmass")[:nlocal]
+    a = float(np.max(np.linalg.norm(f, axis=1) / m)) if nlocal else 0.0
+    return float(MPI.COMM_WORLD.allreduce(a, op=MPI.MAX))
+
+
+def _hms(s: float) -> str:
+    if not math.isfinite(s):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def _merges(run: _GranularRun) -> float:
+    return (float(run.lmp.extract_fix("gr_merge", 0, 1, 0)) if run.merging else 0.0) + run.merges_before
+
+
+# ---------------------------------------------------------------------------------------------
+# checkpoints: <checkpoint>.npz (rank 0, nbody's format) + the LAMMPS restart file it names
+CHECKPOINT_KIND = "pyrotsph granular checkpoint"
+
+
+def _write_checkpoint(run: _GranularRun, cur: Spheres):
+    """The LAMMPS restart file of this step (every rank takes part), then rank 0 writes the .npz
+    that names it (atomically) and removes the older restart files; a kill between the two leaves
+    the last complete pair."""
+    import glob
+
+    lmp = run.lmp
+    step = int(lmp.get_thermo("step"))
+    rst = f"{run.checkpoint}.{step}.restart"
+    lmp.command(f"write_restart {path_arg(rst, 'checkpoint')}")
+    if run.comm.rank == 0:
+        meta = dict(kind=CHECKPOINT_KIND, version=CHECKPOINT_VERSION, fingerprint=run.fp, t=run.t, steps=run.steps,
+                    chunks=run.chunks, wall=run.wall, mass_initial=run.mass_initial, history=run.history,
+                    e_initial=run.e_initial, a_max=run.a_max, merges=_merges(run), lammps_step=step, t_end=run.t_end,
+                    restart=os.path.basename(rst))
+        _write_npz(run.checkpoint, meta, _arrays(cur, run.escaped))
+        for old in glob.glob(glob.escape(run.checkpoint) + ".*.restart"):
+            if old != rst:
+                os.remove(old)
+        _write_history(run)
+    run.comm.Barrier()
+    run.t_ck = _time.perf_counter()
+
+
+def _load_checkpoint(path: str, fingerprint: str):
+    """(meta with the restart file's full path, spheres, escaped) or None with a log line saying
+    why (missing, damaged, another run's)."""
+    from ..engine.sph_run import _log
+
+    if not path or not os.path.exists(path):
+        return None
+    try:
+        meta, s, esc = _read_npz(path)
+        if meta.get("kind") != CHECKPOINT_KIND or meta.get("version") != CHECKPOINT_VERSION:
+            raise ValueError("not a granular checkpoint of this version")
+        for k in ("t", "steps", "chunks", "wall", "mass_initial", "history", "restart", "lammps_step"):
+            if k not in meta:
+                raise ValueError(f"missing {k!r}")
+        meta["restart"] = os.path.join(os.path.dirname(os.path.abspath(path)), meta["restart"])
+        if not os.path.exists(meta["restart"]):
+            raise ValueError(f"its restart file {meta['restart']} is missing")
+    except Exception as e:  # noqa: BLE001 - a damaged file must never stop the run
+        _log(f"granular checkpoint {path} is unreadable ({type(e).__name__}: {e}); starting the phase from the hand-off")
+        return None
+    if meta.get("fingerprint") != fingerprint:
+        _log(f"granular checkpoint {path} belongs to other initial spheres; starting the phase from the hand-off")
+        return None
+    return meta, s, esc
+
+
+def _resume(run: _GranularRun, ck, path: str):
+    """The loop state of a checkpoint (LAMMPS's own state came from its restart file)."""
+    from ..engine.sph_run import _log
+
+    meta, _, escaped = ck
+    run.escaped, run.history = escaped, list(meta["history"])
+    run.t, run.steps, run.chunks, run.wall = float(meta["t"]), int(meta["steps"]), int(meta["chunks"]), float(meta["wall"])
+    run.e_initial, run.merges_before = meta.get("e_initial"), float(meta.get("merges", 0.0))
+    run.a_max = float(meta.get("a_max", 0.0))
+    _log(f"granular phase resumed from {path} at t = {run.t:.6g} s ({run.steps} steps)")
+
+
+def _write_history(run: _GranularRun):
+    """Rank 0 rewrites the history CSV (one row per chunk)."""
+    if not run.history_path or run.comm.rank != 0:
+        return
+    cols = ["t", "dt", "steps", "n", "escaped", "merges", "lr_mass", "lr_spheres", "bound_mass", "aggregates",
+            "contacts", "max_overlap", "energy", "dt_contact", "dt_flight", "wall"]
+    d = os.path.dirname(os.path.abspath(run.history_path))
+    os.makedirs(d, exist_ok=True)
+    tmp = f"{run.history_path}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write(",".join(cols) + "\n")
+        for h in run.history:
+            f.write(",".join(repr(float(h.get(c, float("nan")))) for c in cols) + "\n")
+    os.replace(tmp, run.history_path)
+
+
+def _log_plan(run: _GranularRun):
+    from ..engine.sph_run import _log
+
+    d = run.des
+    _log(f"granular phase: until t = {run.t_end:.6g} s ({run.t_end / 86400:.3g} days); E = {d['youngs_modulus']:.3g} Pa "
+         f"(design speed {d['speed']:.3g} m/s, overlap {100 * d['overlap_design']:.2g} %), "
+         + (f"dt = {run.dt:g} s" if run.dt is not None else
+            f"dt = stiffest contact's t_c / {run.g.steps_per_contact:g} and skin / (2 v_max), <= {run.dt_max:g} s"
+            + (f", x {run.step_scale:g}" if run.step_scale != 1 else "")))
+
+
+def _finish(run: _GranularRun, final: Spheres, *, own, tmpdir, datafile, result) -> ReaccumulationResult:
+    """Close LAMMPS (if ours), tidy up, log the end, write ``result`` and the history (rank 0)."""
+    from ..engine.sph_run import _log
+
+    merges = _merges(run)
+    if own:
+        run.lmp.close()
+    _remove_workdir(run.comm, tmpdir, datafile)
+    res = ReaccumulationResult(spheres=final, escaped=run.escaped, counters=_result_counters(run, final, merges),
+                               t=run.t, steps=run.steps, chunks=run.chunks, wall=run.wall,
+                               mass_initial=run.mass_initial, history=run.history, end_reason="end time")
+    last = run.history[-1] if run.history else _body_stats(run, final)
+    mean_dt = run.t / run.steps if run.steps else float("nan")
+    _log(f"granular phase ended: t = {run.t:.6g} s, {run.steps} steps (mean dt {mean_dt:.3g} s), {run.wall:.4g} s wall; "
+         f"{len(final)} spheres left, {len(run.escaped)} escaped, {int(merges)} merges; largest aggregate "
+         f"{last['lr_mass'] / run.mass_initial:.4g} M ({last['lr_spheres']} spheres), {last['aggregates']} aggregates, "
+         f"bound {last['bound_mass'] / run.mass_initial:.4g} M; mass budget {res.mass_budget_error:.1e}")
+    if run.comm.rank == 0 and result:
+        save_result(result, res)
+    _write_history(run)
+    run.comm.Barrier()
+    return res
 
 
 def _result_counters(run: _GranularRun, final: Spheres, merges: float) -> dict:
