@@ -493,7 +493,9 @@ def _chunk_size(run: _GranularRun, cur: Spheres) -> tuple[float, int, dict]:
     rule = contact_step(cur, run.des["youngs_modulus"], g.poisson_ratio, g.steps_per_contact, a_max=run.a_max,
                         dt_max=run.dt_max, skin=run.skin)
     step = float(run.dt) if run.dt is not None else run.step_scale * rule["dt"]
-    n_max = int(min(int(run.chunk), max(1, math.floor(rule["horizon"] / step * (1 + 1e-12)))))
+    # the rule's candidate contacts hold for its horizon (a fixed dt: chunks of ``chunk`` steps)
+    horizon = rule["horizon"] if run.dt is None else math.inf
+    n_max = int(max(1, min(float(run.chunk), horizon / step * (1 + 1e-12))))
     left = run.t_end - run.t
     n = max(int(min(n_max, math.ceil(left / step - 1e-9))), 1)
     if n * step > left:
