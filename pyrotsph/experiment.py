@@ -211,9 +211,25 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
         from .phases.nbody import default_length
 
         t_gr = re.end_time if re.end_time is not None else default_length(spheres)
-        res = run_granular(spheres, t_gr, granular=gr, theta=re.theta,
-                           escape_radius=re.escape_radius * R_t, workdir=os.path.join(out, "nbody"),
-                           merge={"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap})
+        nbdir = os.path.join(out, "nbody")
+        merge = {"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap}
+        if gr.until is not None and gr.until < t_gr:  # the hybrid: granular, then hard spheres
+            from .phases.hybrid import run_hybrid
+
+            _log(f"reaccumulation: hybrid, granular until {gr.until:g} s, then the aggregates lumped and hard spheres")
+            res, at_switch = run_hybrid(
+                spheres, t_gr, t_granular=gr.until, granular=gr, theta=re.theta, escape_radius=re.escape_radius * R_t,
+                workdir=nbdir, checkpoint_every=scene.output.checkpoint_every, resume=resume, progress=progress,
+                hard=dict(merge=dict(merge, normal=re.restitution_n, tangential=re.restitution_t),
+                          dt_factor=re.dt_factor, dt_max=re.dt_max))
+            res.counters.update(_switch_aggregate(at_switch))
+        else:
+            res = run_granular(spheres, t_gr, granular=gr, theta=re.theta,
+                               escape_radius=re.escape_radius * R_t, workdir=nbdir, merge=merge,
+                               checkpoint=os.path.join(nbdir, "granular_checkpoint.npz"),
+                               checkpoint_every=scene.output.checkpoint_every, resume=resume,
+                               result=os.path.join(nbdir, "result.npz"),
+                               history=os.path.join(nbdir, "granular_history.csv"), progress=progress)
         nb = dict(spheres=res.spheres, escaped=res.escaped, counters=res.counters, t=res.t, steps=res.steps,
                   chunks=res.chunks, mass_initial=res.mass_initial)
     elif re.enabled:
@@ -297,7 +313,7 @@ def _analyse(scene, st, out):
     frags, agg = _bodies(scene, st)
     d = _family_summary(scene, st, frags)
     _add_run_records(d, scene, st)
-    d["contacts"] = _contacts(scene, agg)
+    d["contacts"] = _contacts(scene, agg, st.counters if st.nbody_ran else None)
     t_an = time.perf_counter() - t0
     d["wall_time_s"] = {"sph_phases": st.wall_sph, "reaccumulation": st.wall_nbody, "analysis": t_an,
                         "total": st.wall_sph + st.wall_nbody + t_an,
@@ -386,11 +402,28 @@ def _add_run_records(d: dict, scene, st):
         d["undefined"]["reaccumulation"] = "reaccumulation.enabled = false: the fragments are the hand-off spheres"
 
 
-def _contacts(scene, agg) -> dict:
-    """The contact model of the reaccumulation (granular: with the largest aggregate)."""
+def _switch_aggregate(at_switch) -> dict:
+    """The hybrid's largest aggregate at the switch to hard spheres (counters: floats)."""
+    from .family.aggregates import aggregates
+
+    f = at_switch.spheres
+    agg, _ = aggregates(f.m, f.x, f.v, f.r, f.omega)
+    return {"switch_lr_mass": float(agg.mass[0]), "switch_lr_spheres": float(agg.n_members[0]),
+            "switch_lr_b_a": float(agg.axis_ratios[0][0]), "switch_lr_c_a": float(agg.axis_ratios[0][1]),
+            "switch_lr_bulk_density": float(agg.bulk_density[0]), "switch_lr_porosity": float(agg.porosity[0])}
+
+
+def _contacts(scene, agg, counters=None) -> dict:
+    """The contact model of the reaccumulation (granular: with the largest aggregate; the hybrid:
+    with the largest aggregate at the switch, its end state being lumps)."""
     if scene.reaccumulation.contacts != "granular":
         return {"model": "hard: fix rotsph/merge (merge or bounce, the method's Appendix A)"}
     gr = scene.reaccumulation.granular
+    if counters and "switch_lr_mass" in counters:
+        return {"model": f"hybrid: granular until {counters['t_switch']:g} s (pair_style granular), then the "
+                         "aggregates lumped into spheres and hard spheres (fix rotsph/merge)",
+                "largest_aggregate_at_switch": {k[len("switch_lr_"):]: v for k, v in counters.items()
+                                                if k.startswith("switch_lr_")}}
     return {"model": "granular: pair_style granular " + (
                 f"jkr (cohesion {gr.cohesion:g} J/m^2) + damping viscoelastic" if gr.cohesion > 0 else
                 "hertz/material + damping coeff_restitution") + " + tangential mindlin + rolling sds + "

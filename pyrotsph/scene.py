@@ -300,6 +300,8 @@ class Granular:
     steps_per_contact: float = 30.0  # time step = contact time / this
     cohesion: float = 0.0  # surface energy gamma [J/m^2] of the JKR model (pull-off 3 pi gamma R_eff); 0 = off
     merge: bool = False  # fix rotsph/merge merges pairs passing the method's tests (f_v, f_w); false: aggregates
+    until: float | None = None  # hybrid: granular until this time [s] after the hand-off, then the aggregates
+    # lumped and hard spheres to the end (docs/granular.md, "Hybrid"); None: granular to the end
 
     def validate(self, path="reaccumulation.granular"):
         if self.youngs_modulus is not None:
@@ -315,6 +317,8 @@ class Granular:
         self.steps_per_contact = _num(f"{path}.steps_per_contact", self.steps_per_contact, 5, None)
         self.cohesion = _num(f"{path}.cohesion", self.cohesion, 0, None)
         _bool(f"{path}.merge", self.merge)
+        if self.until is not None:
+            self.until = _num(f"{path}.until", self.until, 0, None, lo_open=True)
 
 
 @dataclass

@@ -464,7 +464,7 @@ def bodies(s: Spheres, tol: float = 0.01) -> tuple[np.ndarray, int]:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    i, j, d = _pairs_near(s, 0.0)
+    i, j, d = _pairs_near(s, 2.0 * tol * float(s.r.max()) if len(s) else 0.0)
     if len(i):
         keep = np.linalg.norm(s.x[j] - s.x[i], axis=1) <= (1.0 + tol) * (s.r[i] + s.r[j])
         i, j = i[keep], j[keep]
