@@ -165,6 +165,8 @@ def _delete(lmp, ids: set):
 #: contacts of the next chunk, and a chunk lasts at most the time two spheres at the fastest
 #: sphere's speed need to close it
 LOOK_AHEAD = 2.0
+#: the fastest spheres (this fraction of them) are followed along their paths over the horizon
+FAST_FRACTION = 0.01
 #: the neighbour skin, between these fractions of the median radius (2 v_max dt within them)
 SKIN_MIN, SKIN_MAX = 0.05, 0.5
 
@@ -189,12 +191,16 @@ def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_
     """The granular time step of the next chunk for spheres ``s`` (docs/granular.md, "Time step"),
     ``a_max`` [m/s^2] the largest acceleration of a sphere now:
 
-    * horizon: the chunk lasts at most the time T in which two spheres at the fastest speed
-      v_max (relative to the centre of mass) and acceleration a_max close a gap of LOOK_AHEAD
-      median radii (2 v_max T + a_max T^2 = look-ahead): no pair farther apart touches within it.
-    * contacts: every pair in contact or closer than the look-ahead, with its overlap d and its
-      approach speed w = max(0, -dv.n) (for a pair apart, w^2 + 4 a_max gap: what falling through
-      the gap can add); its largest overlap if it keeps approaching is
+    * horizon: the chunk lasts at most the time T in which two spheres at speed v_b (relative
+      to the centre of mass) and acceleration a_max close a gap of LOOK_AHEAD median radii
+      (2 v_b T + a_max T^2 = look-ahead): no pair farther apart touches within it. v_b is the
+      fastest speed but that of the fastest FAST_FRACTION of the spheres, which are followed
+      along their paths over T instead (every sphere within r_i + r_max + look-ahead of the path
+      is a candidate): a few fast ejecta do not shorten the chunks of all.
+    * contacts: every candidate pair (in contact or closer than the look-ahead, or near a fast
+      sphere's path), with its overlap d and its approach speed w = max(0, -dv.n) (for a pair
+      apart, w^2 + min(4 a_max gap, (2 a_max T)^2): what falling through the gap within T can
+      add); its largest overlap if it keeps approaching is
       d_max^(5/2) = d^(5/2) + (15/16) m* w^2 / (E* sqrt(R*)) (Hertz energy), its normal stiffness
       there k = 2 E* sqrt(R* d_max), its contact time t_c = pi sqrt(m* / k) (the half period of the
       contact's oscillation; for a fresh head-on impact 0.78 of Hertz's 2.94 d_max / w). The step
@@ -209,18 +215,27 @@ def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_
     e_star = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
     r_med = float(np.median(s.r))
     look = LOOK_AHEAD * r_med
-    vmax = float(np.max(np.linalg.norm(s.v - s.momentum / s.mass, axis=1))) if len(s) > 1 else 0.0
+    speed = np.linalg.norm(s.v - s.momentum / s.mass, axis=1) if len(s) > 1 else np.zeros(len(s))
+    vmax = float(speed.max()) if len(s) else 0.0
+    # the fastest FAST_FRACTION of the spheres are followed along their paths (swept), so the
+    # horizon is set by the others
+    fast = speed > float(np.quantile(speed, 1.0 - FAST_FRACTION)) if len(s) >= 2 / FAST_FRACTION else \
+        np.zeros(len(s), bool)
+    v_b = float(speed[~fast].max()) if (~fast).any() else 0.0
     a = max(float(a_max), 0.0)
     if a > 0:
-        horizon = (math.sqrt(4.0 * vmax**2 + 4.0 * a * look) - 2.0 * vmax) / (2.0 * a)
+        horizon = (math.sqrt(4.0 * v_b**2 + 4.0 * a * look) - 2.0 * v_b) / (2.0 * a)
     else:
-        horizon = look / (2.0 * vmax) if vmax > 0 else math.inf
+        horizon = look / (2.0 * v_b) if v_b > 0 else math.inf
     i, j, d = _pairs_near(s, look)
+    if fast.any() and math.isfinite(horizon):
+        i, j, d = _swept_pairs(s, np.flatnonzero(fast), horizon, look, (i, j, d))
     t_c = math.inf
     if len(i):
         n = s.x[j] - s.x[i]
         n /= np.linalg.norm(n, axis=1)[:, None]
-        w2 = np.maximum(-np.einsum("ij,ij->i", s.v[j] - s.v[i], n), 0.0) ** 2 + 4.0 * a * np.maximum(-d, 0.0)
+        gain2 = np.minimum(4.0 * a * np.maximum(-d, 0.0), (2.0 * a * horizon) ** 2 if math.isfinite(horizon) else np.inf)
+        w2 = np.maximum(-np.einsum("ij,ij->i", s.v[j] - s.v[i], n), 0.0) ** 2 + gain2
         m_eff = s.m[i] * s.m[j] / (s.m[i] + s.m[j])
         r_eff = s.r[i] * s.r[j] / (s.r[i] + s.r[j])
         d_max = (np.maximum(d, 0.0) ** 2.5 + 15.0 / 16.0 * m_eff * w2 / (e_star * np.sqrt(r_eff))) ** 0.4
@@ -229,13 +244,38 @@ def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_
             k = 2.0 * e_star * np.sqrt(r_eff[live] * d_max[live])
             t_c = float(np.min(np.pi * np.sqrt(m_eff[live] / k)))
     dt_contact = t_c / float(steps_per_contact)
-    v_hi = vmax + a * min(horizon, dt_max * 1e3)
+    v_hi = vmax + a * (horizon if math.isfinite(horizon) else 0.0)
     if skin is None:
         skin = min(max(2.0 * v_hi * min(dt_contact, dt_max), SKIN_MIN * r_med), SKIN_MAX * r_med)
     dt_flight = float(skin) / (2.0 * v_hi) if v_hi > 0 else math.inf
     dt = float(min(dt_contact, dt_flight, dt_max))
     return dict(dt=dt, dt_contact=dt_contact, dt_flight=dt_flight, skin=float(skin), horizon=float(horizon),
                 contacts=int(np.count_nonzero(d > 0)), t_contact=t_c)
+
+
+def _swept_pairs(s: Spheres, fast: np.ndarray, horizon: float, look: float, near):
+    """``near`` (i, j, overlap) plus the pairs of each fast sphere with every sphere within
+    r_i + r_max + look of its path x_i + (v_i - v_cm) t, 0 <= t <= horizon (points every median
+    radius): the others move less than the look-ahead within the horizon. Pairs once, i < j."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(s.x)
+    vc = s.momentum / s.mass
+    step = float(np.median(s.r))
+    r_max = float(s.r.max())
+    extra = []
+    for k in fast:
+        u = s.v[k] - vc
+        n_pts = int(min(1000, math.ceil(float(np.linalg.norm(u)) * horizon / step))) + 1
+        pts = s.x[k] + np.linspace(0.0, horizon, n_pts)[:, None] * u
+        hit = np.unique(np.concatenate(tree.query_ball_point(pts, float(s.r[k]) + r_max + look)).astype(int))
+        hit = hit[hit != k]
+        extra.append(np.column_stack([np.minimum(hit, k), np.maximum(hit, k)]))
+    i, j, _ = near
+    allp = np.unique(np.vstack([np.column_stack([i, j])] + extra).astype(int), axis=0) if extra else \
+        np.column_stack([i, j])
+    i, j = allp[:, 0], allp[:, 1]
+    return i, j, s.r[i] + s.r[j] - np.linalg.norm(s.x[j] - s.x[i], axis=1)
 
 
 def _neighbours(lmp, cur: Spheres, skin: float, step: float):

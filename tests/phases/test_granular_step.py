@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pyrotsph.family.aggregates import aggregates
-from pyrotsph.phases.granular import contact_step, contact_time, design, run_granular, separate
+from pyrotsph.phases.granular import contact_step, contact_time, run_granular, separate
 from pyrotsph.phases.handoff import Spheres
 from pyrotsph.phases.nbody import fragment_cloud
 from pyrotsph.scene import Granular
@@ -49,9 +49,9 @@ def test_free_flight_and_the_fast_early_phase():
     res = run_granular(s, 100.0, granular=Granular(max_overlap=0.03, steps_per_contact=15), gravity="direct")
     h = res.history
     first, last = h[0], h[-2]  # (the last chunk is shortened to end at t_end)
-    # measured: 0.20 s while the fast ones are near the body (their imminent contacts and their
-    # flight), 0.27-0.30 s once they are out (the flight against the largest skin, 0.5 r_med),
-    # 0.45 s once they have left (from 40 s on: the contacts of the body)
+    # measured: 0.18-0.19 s while the fast ones are near the body (their imminent contacts and
+    # their flight), 0.24-0.27 s once they are out (the flight against the largest skin,
+    # 0.5 r_med), 0.54-0.69 s once they have left (from 42 s on: the contacts of the body)
     assert first["dt"] == min(first["dt_flight"], first["dt_contact"]) and first["steps"] <= 5
     assert any(x["dt"] == x["dt_flight"] < x["dt_contact"] and x["skin"] == pytest.approx(
         0.5 * float(np.median(separate(s).r)), rel=0.05) for x in h)
@@ -72,7 +72,9 @@ def test_halving_the_step_leaves_the_largest_aggregate_in_place():
     at 0.3 v_esc..20 m/s; 3 % design overlap, t_c / 15) for 5000 s: fallback, escapes (16-22) and a
     largest aggregate of 0.70-0.74 M. Halving the step (step_scale 0.5) moves the ensemble means
     of M_LR / M, b/a, c/a and the porosity by at most 1 %, 0.005, 0.005, 0.005 (measured on seeds
-    1-4: M_LR identical, axis ratios within 5e-4, porosity 1e-4; single runs agree as closely).
+    1 and 3: M_LR identical, axis ratios within 2e-4, porosity 1e-4, 8,586-9,080 steps at the rule's
+    step; seeds 1-4 with the look-ahead before the swept paths of fast spheres: M_LR identical,
+    axis ratios within 5e-4; single runs agree as closely as the means).
     Control: a fixed step 10 x the rule's (5 s) flings the body apart (M_LR 0.015)."""
     out = {1.0: [], 0.5: []}
     for seed in (1, 3):
