@@ -532,15 +532,24 @@ def _chunk_size(run: _GranularRun, cur: Spheres) -> tuple[float, int, dict]:
     g = run.g
     rule = contact_step(cur, run.des["youngs_modulus"], g.poisson_ratio, g.steps_per_contact, a_max=run.a_max,
                         dt_max=run.dt_max, skin=run.skin)
-    step = float(run.dt) if run.dt is not None else run.step_scale * rule["dt"]
+    # the rule's step and horizon rounded down to 1/16 and 1/4 of an octave: they follow the state,
+    # and runs on 1 and 2 ranks, whose states differ by round-off, must take the same steps
+    step = float(run.dt) if run.dt is not None else run.step_scale * _round_down(rule["dt"], 16)
     # the rule's candidate contacts hold for its horizon (a fixed dt: chunks of ``chunk`` steps)
-    horizon = rule["horizon"] if run.dt is None else math.inf
+    horizon = _round_down(rule["horizon"], 4) if run.dt is None else math.inf
     n_max = int(max(1, min(float(run.chunk), horizon / step * (1 + 1e-12))))
     left = run.t_end - run.t
     n = max(int(min(n_max, math.ceil(left / step - 1e-9))), 1)
     if n * step > left:
         step = left / n
     return step, n, rule
+
+
+def _round_down(x: float, per_octave: int) -> float:
+    """x rounded down to the grid 2^(k / per_octave) (inf and 0 kept)."""
+    if not (math.isfinite(x) and x > 0):
+        return x
+    return 2.0 ** (math.floor(per_octave * math.log2(x)) / per_octave)
 
 
 def _chunks(run: _GranularRun, progress: bool) -> Spheres:
