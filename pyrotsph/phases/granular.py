@@ -41,8 +41,8 @@ from ..engine import commands
 from .handoff import Spheres, write_nbody_data
 from ..engine.lmp import integer, num, path_arg
 from .nbody import (CHECKPOINT_VERSION, G_SI, Escaped, ReaccumulationResult, _arrays, _fingerprint, _gather_spheres,
-                    _mass_radius_90, _read_npz, _receding_escapers, _remove_workdir, _write_npz, find_escapers,
-                    lammps_and_workdir, save_result)
+                    _load_checkpoint as _read_checkpoint, _mass_radius_90, _receding_escapers, _remove_workdir,
+                    _write_npz, find_escapers, lammps_and_workdir, save_result)
 from ..scene import Granular, Reaccumulation
 
 #: Hertz: the contact time of a head-on collision is 2.94 delta_max / v (Johnson 1985, Sect. 11.4)
@@ -687,28 +687,15 @@ def _write_checkpoint(run: _GranularRun, cur: Spheres):
 
 def _load_checkpoint(path: str, fingerprint: str):
     """(meta with the restart file's full path, spheres, escaped) or None with a log line saying
-    why (missing, damaged, another run's)."""
-    from ..engine.sph_run import _log
-
-    if not path or not os.path.exists(path):
-        return None
-    try:
-        meta, s, esc = _read_npz(path)
-        if meta.get("kind") != CHECKPOINT_KIND or meta.get("version") != CHECKPOINT_VERSION:
-            raise ValueError("not a granular checkpoint of this version")
-        for k in ("t", "steps", "chunks", "wall", "mass_initial", "history", "restart", "lammps_step"):
-            if k not in meta:
-                raise ValueError(f"missing {k!r}")
-        meta["restart"] = os.path.join(os.path.dirname(os.path.abspath(path)), meta["restart"])
+    why (missing, damaged, another run's, its restart file gone): nbody's reader."""
+    def restart_file(p, meta):
+        meta["restart"] = os.path.join(os.path.dirname(os.path.abspath(p)), str(meta["restart"]))
         if not os.path.exists(meta["restart"]):
             raise ValueError(f"its restart file {meta['restart']} is missing")
-    except Exception as e:  # noqa: BLE001 - a damaged file must never stop the run
-        _log(f"granular checkpoint {path} is unreadable ({type(e).__name__}: {e}); starting the phase from the hand-off")
-        return None
-    if meta.get("fingerprint") != fingerprint:
-        _log(f"granular checkpoint {path} belongs to other initial spheres; starting the phase from the hand-off")
-        return None
-    return meta, s, esc
+
+    return _read_checkpoint(path, fingerprint, kind=CHECKPOINT_KIND, label="granular",
+                            required=("t", "steps", "chunks", "wall", "mass_initial", "history", "restart",
+                                      "lammps_step"), check=restart_file)
 
 
 def _resume(run: _GranularRun, ck, path: str):

@@ -322,26 +322,33 @@ def load_result(path) -> "ReaccumulationResult":
         raise ValueError(f"{os.fspath(path)}: not a readable N-body result ({type(e).__name__}: {e})") from None
 
 
-def _load_checkpoint(path, fingerprint):
-    """(meta, spheres, escaped) or None with a log line saying why (missing, damaged, another run)."""
+def _load_checkpoint(path, fingerprint, *, kind: str = "pyrotsph nbody checkpoint", label: str = "N-body",
+                     required=("t", "steps", "chunks", "wall", "mass_initial", "counters", "history", "next_dt"),
+                     check=None):
+    """(meta, spheres, escaped) or None with a log line saying why (missing, damaged, another
+    run): a file of ``kind`` and this version with the ``required`` meta keys, spheres with finite
+    positions, and ``check(path, meta)`` (raises ValueError if the file is unusable); ``label``
+    names the phase in the log (the granular phase reads its checkpoints through this too)."""
     from ..engine.sph_run import _log
 
     if not path or not os.path.exists(path):
         return None
     try:
         meta, s, esc = _read_npz(path)
-        if meta.get("kind") != "pyrotsph nbody checkpoint" or meta.get("version") != CHECKPOINT_VERSION:
-            raise ValueError("not an N-body checkpoint of this version")
-        for k in ("t", "steps", "chunks", "wall", "mass_initial", "counters", "history", "next_dt"):
+        if meta.get("kind") != kind or meta.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"not a {label} checkpoint of this version")
+        for k in required:
             if k not in meta:
                 raise ValueError(f"missing {k!r}")
         if len(s) == 0 or not np.all(np.isfinite(s.x)):
             raise ValueError("no spheres or non-finite positions")
+        if check is not None:
+            check(path, meta)
     except Exception as e:  # noqa: BLE001 - a damaged file must never stop the run
-        _log(f"N-body checkpoint {path} is unreadable ({type(e).__name__}: {e}); starting the phase from the hand-off")
+        _log(f"{label} checkpoint {path} is unreadable ({type(e).__name__}: {e}); starting the phase from the hand-off")
         return None
     if meta.get("fingerprint") != fingerprint:
-        _log(f"N-body checkpoint {path} belongs to other initial spheres; starting the phase from the hand-off")
+        _log(f"{label} checkpoint {path} belongs to other initial spheres; starting the phase from the hand-off")
         return None
     return meta, s, esc
 

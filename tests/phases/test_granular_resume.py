@@ -39,7 +39,8 @@ def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     same call continues from it: positions, velocities, spins and the escaped spheres equal the
     uninterrupted run's bit for bit (the contact histories come back from the restart file). The history CSV holds one row per
     chunk with M_LR(t), the bound mass and the number of aggregates; the log ends with the
-    summary line. A damaged checkpoint: a message and a clean start to the same answer."""
+    summary line. A damaged checkpoint, or one whose restart file is gone: a message and a clean
+    start to the same answer."""
     ref = short(history=str(tmp_path / "ref.csv"))
     out = capsys.readouterr().out
     assert "granular phase ended: t = 1500 s" in out and "largest aggregate" in out
@@ -74,6 +75,14 @@ def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path, capsys):
         res = short(ck)
         assert "is unreadable" in capsys.readouterr().out
         same(res, ref)
+    # a good .npz whose restart file is gone
+    with open(ck, "wb") as f:
+        f.write(good)
+    for f in os.listdir(tmp_path):
+        if f.endswith(".restart"):
+            os.remove(tmp_path / f)
+    same(short(ck), ref)
+    assert "restart file" in capsys.readouterr().out
 
 
 def test_kill_minus_9_then_resume(tmp_path):
