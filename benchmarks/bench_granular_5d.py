@@ -19,7 +19,8 @@ porosity (hybrid: of its largest aggregate at the switch), its period, the bodie
 
 ``--ranks-check T``: also a granular run of T seconds whose end state goes to
 ``--out``_ranks_np<size>.npz; when the other rank count's file is there, the largest
-differences in x and v (relative to their ranges) are printed and stored.
+differences in x and v (relative to their ranges) are printed and stored
+(``--only-ranks-check``: that run alone, e.g. the 1-rank half).
 
 Checkpoints of the long runs go to ``--workdir`` (default benchmarks/results/granular_5d_work):
 a killed benchmark run again continues its granular part.
@@ -105,6 +106,7 @@ def main():
     ap.add_argument("--steps-per-contact", type=float, default=15.0)
     ap.add_argument("--ranks-check", type=float, default=0.0, help="[s] of granular for the 1- vs 2-rank comparison")
     ap.add_argument("--skip-hard", action="store_true", help="no hard-sphere reference")
+    ap.add_argument("--only-ranks-check", action="store_true", help="only the --ranks-check run (e.g. on 1 rank)")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "granular_5d"))
     ap.add_argument("--workdir", default=None)
     a = ap.parse_args()
@@ -123,7 +125,7 @@ def main():
     T = float(a.t) if a.t is not None else default_length(s)
     if not T > 0:
         fail("--t", f"must be > 0 s, got {a.t!r}")
-    if a.mode == "hybrid" and not 0 < a.until < T:
+    if a.mode == "hybrid" and not a.only_ranks_check and not 0 < a.until < T:
         fail("--until", f"must be in (0, {T:g}) s, got {a.until!r}")
     try:
         g = Granular(max_overlap=a.max_overlap, steps_per_contact=a.steps_per_contact)
@@ -146,8 +148,12 @@ def main():
            "design": design(separate(s), g)}
     log = lambda *x: print(*x, flush=True) if comm.rank == 0 else None
 
+    if a.only_ranks_check and not a.ranks_check > 0:
+        fail("--only-ranks-check", "needs --ranks-check T > 0")
     t0 = time.perf_counter()
-    if a.mode == "hybrid":
+    if a.only_ranks_check:
+        pass
+    elif a.mode == "hybrid":
         res, sw = run_hybrid(s, T, t_granular=a.until, granular=g, theta=re.theta, escape_radius=R_esc,
                              hard=hard_kw, workdir=work, progress=True)
         desc = describe(res.spheres, res.escaped, s.mass, switch=sw.spheres)
@@ -159,10 +165,11 @@ def main():
         desc = describe(res.spheres, res.escaped, s.mass)
         gsteps = res.steps
     w = time.perf_counter() - t0
-    out[a.mode] = {"wall_s": w, "lammps_wall_s": res.wall, "steps": res.steps, "granular_steps": gsteps,
-                   "escaped": len(res.escaped), "mass_budget_error": res.mass_budget_error, **desc}
-    log(json.dumps(family._jsonable(out[a.mode]), indent=1))
-    if not a.skip_hard:
+    if not a.only_ranks_check:
+        out[a.mode] = {"wall_s": w, "lammps_wall_s": res.wall, "steps": res.steps, "granular_steps": gsteps,
+                       "escaped": len(res.escaped), "mass_budget_error": res.mass_budget_error, **desc}
+        log(json.dumps(family._jsonable(out[a.mode]), indent=1))
+    if not (a.skip_hard or a.only_ranks_check):
         t0 = time.perf_counter()
         hd = run_reaccumulation(s, T, theta=re.theta, escape_radius=R_esc, progress=True, **hard_kw)
         out["hard"] = {"wall_s": time.perf_counter() - t0, "lammps_wall_s": hd.wall, "steps": hd.steps,
@@ -185,6 +192,9 @@ def main():
                 out["ranks_check"] = rec
     if comm.rank == 0:
         os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
+        if a.only_ranks_check:
+            print("1 vs 2 ranks:", out.get("ranks_check", f"written {a.out}_ranks_np{comm.size}.npz; run the other rank count"))
+            return
         with open(a.out + ".json", "w") as fh:
             json.dump(family._jsonable(out), fh, indent=1)
         rows = [m for m in (a.mode, "hard") if m in out]

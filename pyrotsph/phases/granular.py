@@ -17,9 +17,16 @@ damping calibrated to the restitution coefficient (:func:`viscoelastic_coefficie
 
 Stiffness and time step (docs/granular.md): the Young's modulus is reduced so that two equal
 spheres meeting head-on at the design speed v overlap by ``max_overlap`` of their radius,
-E* = (5 sqrt(2) pi / 8) rho v^2 / eps^(5/2), E = 2 (1 - nu^2) E*; the time step is the Hertz
-contact time of the smallest spheres divided by ``steps_per_contact`` (and never longer than
-the hard-sphere mode's step).
+E* = (5 sqrt(2) pi / 8) rho v^2 / eps^(5/2), E = 2 (1 - nu^2) E*. The time step follows the
+contact physics, chosen before every chunk (:func:`contact_step`): the contact time of the
+stiffest active or imminent contact over ``steps_per_contact``, and the free flight of the fastest
+sphere against the neighbour skin.
+
+Protection (as the hard-sphere phase): checkpoints every ``checkpoint_every`` wall seconds (an
+.npz and LAMMPS's restart file, which holds the contact histories) from which a killed run
+resumes to the same answer, a tqdm bar (escaped, merged and sphere counts, an ETA from the
+recent chunks), a summary line at the end and the history (M_LR(t), bound mass, aggregates) on
+disk as CSV.
 
 Hand-off: :func:`separate` shrinks every sphere to at most half the distance to its nearest
 neighbour (mass kept, density raised), so no pair overlaps at the start and the contacts store
