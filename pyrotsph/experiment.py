@@ -180,6 +180,42 @@ def _with_reference(d, d_ref, out):
     return outputs.Summary(d)
 
 
+def reaccumulate_granular(scene: Scene, spheres, *, progress=True, resume=True):
+    """The N-body phase of ``reaccumulation.contacts = "granular"``: all granular, or with
+    ``granular.until`` the hybrid (the counters then hold the largest aggregate at the switch);
+    its files in <output.dir>/nbody/ (checkpoints, result.npz or the hybrid's, the history CSV)."""
+    from .phases.granular import run_granular
+    from .phases.nbody import default_length
+
+    out = os.path.expanduser(scene.output.dir)
+    re = scene.reaccumulation
+    R_t = 0.5 * scene.target.diameter
+    gr = re.granular
+    _log("reaccumulation: granular contacts (pair granular %s, mindlin, rolling sds), %s" % (
+        f"jkr cohesion {gr.cohesion:g} J/m^2" if gr.cohesion > 0 else "hertz/material",
+        f"merging (f_v {re.merge_speed_factor:g}, f_w {re.merge_spin_factor:g}, overlaps {re.overlap})"
+        if gr.merge else "no merging"))
+    t_gr = re.end_time if re.end_time is not None else default_length(spheres)
+    nbdir = os.path.join(out, "nbody")
+    merge = {"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap}
+    if gr.until is not None and gr.until < t_gr:  # the hybrid: granular, then hard spheres
+        from .phases.hybrid import run_hybrid
+
+        _log(f"reaccumulation: hybrid, granular until {gr.until:g} s, then the aggregates lumped and hard spheres")
+        res, at_switch = run_hybrid(
+            spheres, t_gr, t_granular=gr.until, granular=gr, theta=re.theta, escape_radius=re.escape_radius * R_t,
+            workdir=nbdir, checkpoint_every=scene.output.checkpoint_every, resume=resume, progress=progress,
+            hard=dict(merge=dict(merge, normal=re.restitution_n, tangential=re.restitution_t),
+                      dt_factor=re.dt_factor, dt_max=re.dt_max))
+        res.counters.update(_switch_aggregate(at_switch))
+        return res
+    return run_granular(spheres, t_gr, granular=gr, theta=re.theta, escape_radius=re.escape_radius * R_t,
+                        workdir=nbdir, merge=merge, checkpoint=os.path.join(nbdir, "granular_checkpoint.npz"),
+                        checkpoint_every=scene.output.checkpoint_every, resume=resume,
+                        result=os.path.join(nbdir, "result.npz"), history=os.path.join(nbdir, "granular_history.csv"),
+                        progress=progress)
+
+
 def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumulated:
     """Stabilise, fragment, hand off and reaccumulate; writes <output.dir>/reaccumulated.h5
     (before any analysis) and returns its contents."""
@@ -201,35 +237,7 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
     _log(f"hand-off at t = {scene.numerics.end_time:g} s: {len(spheres)} spheres "
          f"({ho.removed.count} vaporised particles removed, {ho.removed.mass:.4g} kg recorded)")
     if re.enabled and re.contacts == "granular":
-        from .phases.granular import run_granular
-
-        gr = re.granular
-        _log("reaccumulation: granular contacts (pair granular %s, mindlin, rolling sds), %s" % (
-            f"jkr cohesion {gr.cohesion:g} J/m^2" if gr.cohesion > 0 else "hertz/material",
-            f"merging (f_v {re.merge_speed_factor:g}, f_w {re.merge_spin_factor:g}, overlaps {re.overlap})"
-            if gr.merge else "no merging"))
-        from .phases.nbody import default_length
-
-        t_gr = re.end_time if re.end_time is not None else default_length(spheres)
-        nbdir = os.path.join(out, "nbody")
-        merge = {"f_v": re.merge_speed_factor, "f_w": re.merge_spin_factor, "overlap": re.overlap}
-        if gr.until is not None and gr.until < t_gr:  # the hybrid: granular, then hard spheres
-            from .phases.hybrid import run_hybrid
-
-            _log(f"reaccumulation: hybrid, granular until {gr.until:g} s, then the aggregates lumped and hard spheres")
-            res, at_switch = run_hybrid(
-                spheres, t_gr, t_granular=gr.until, granular=gr, theta=re.theta, escape_radius=re.escape_radius * R_t,
-                workdir=nbdir, checkpoint_every=scene.output.checkpoint_every, resume=resume, progress=progress,
-                hard=dict(merge=dict(merge, normal=re.restitution_n, tangential=re.restitution_t),
-                          dt_factor=re.dt_factor, dt_max=re.dt_max))
-            res.counters.update(_switch_aggregate(at_switch))
-        else:
-            res = run_granular(spheres, t_gr, granular=gr, theta=re.theta,
-                               escape_radius=re.escape_radius * R_t, workdir=nbdir, merge=merge,
-                               checkpoint=os.path.join(nbdir, "granular_checkpoint.npz"),
-                               checkpoint_every=scene.output.checkpoint_every, resume=resume,
-                               result=os.path.join(nbdir, "result.npz"),
-                               history=os.path.join(nbdir, "granular_history.csv"), progress=progress)
+        res = reaccumulate_granular(scene, spheres, progress=progress, resume=resume)
         nb = dict(spheres=res.spheres, escaped=res.escaped, counters=res.counters, t=res.t, steps=res.steps,
                   chunks=res.chunks, mass_initial=res.mass_initial)
     elif re.enabled:

@@ -1,5 +1,7 @@
 """The hybrid reaccumulation (pyrotsph.phases.hybrid, docs/granular.md "Hybrid"): granular
 contacts until a switch time, the aggregates lumped into spheres, hard spheres to the end."""
+import os
+
 import numpy as np
 import pytest
 
@@ -64,3 +66,29 @@ def test_scene_field_until():
         scene_from_dict({"reaccumulation": {"granular": {"until": -1}}})
     with pytest.raises(ValueError, match="^t_granular: "):
         run_hybrid(fragment_cloud(20, 2000.0, seed=1), 10.0, t_granular=20.0)
+
+
+@pytest.mark.parametrize("until", [None, 1500.0])
+def test_the_experiment_runs_granular_and_hybrid_with_their_files(tmp_path, until):
+    """experiment.reaccumulate_granular, the N-body phase of `pyrotsph run` in granular mode: its
+    files in <output.dir>/nbody/ (the history CSV, the result or the hybrid's granular result and
+    checkpoints); the hybrid's counters hold the largest aggregate at the switch, which the
+    summary's contacts record shows."""
+    from pyrotsph import experiment
+
+    g = {"max_overlap": 0.03, "steps_per_contact": 15} | ({"until": until} if until else {})
+    sc = scene_from_dict({"target": {"diameter": 4000.0}, "output": {"dir": str(tmp_path)},
+                          "reaccumulation": {"contacts": "granular", "end_time": 2000.0, "granular": g}})
+    s = fragment_cloud(100, 2000.0, ejecta_fraction=0.2, v_max=10.0, period_h=5.0, seed=1)
+    res = experiment.reaccumulate_granular(sc, s, progress=False)
+    assert res.t == pytest.approx(2000.0, rel=1e-12) and abs(res.mass_budget_error) < 1e-14
+    files = set(os.listdir(tmp_path / "nbody"))
+    assert "granular_history.csv" in files
+    rec = experiment._contacts(sc, None, res.counters) if until else None
+    if until:
+        assert {"granular_result.npz", "granular_start.data"} <= files and res.counters["t_switch"] == until
+        at = rec["largest_aggregate_at_switch"]
+        assert rec["model"].startswith("hybrid") and 0.3 < at["porosity"] < 0.7 and at["spheres"] > 50
+        assert at["mass"] <= res.spheres.m.max() * (1 + 1e-12)  # the tail only adds to it
+    else:
+        assert "result.npz" in files and "t_switch" not in res.counters
