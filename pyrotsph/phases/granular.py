@@ -217,8 +217,8 @@ def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_
       v_hi = v_max + a_max T (the skin is 2 v_hi dt_contact within SKIN_MIN..SKIN_MAX median radii
       unless given), so LAMMPS's lists never let a contact start unseen.
 
-    Returns dt, dt_contact, dt_flight, skin, horizon (T [s]), contacts (pairs overlapping) and
-    the stiffest pair's t_c."""
+    Returns dt, dt_contact, dt_flight, skin, horizon (T [s]), contacts (pairs overlapping), the
+    stiffest pair's t_c and v_hi."""
     e_star = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
     r_med = float(np.median(s.r))
     look = LOOK_AHEAD * r_med
@@ -257,7 +257,7 @@ def contact_step(s: Spheres, youngs_modulus: float, poisson_ratio: float, steps_
     dt_flight = float(skin) / (2.0 * v_hi) if v_hi > 0 else math.inf
     dt = float(min(dt_contact, dt_flight, dt_max))
     return dict(dt=dt, dt_contact=dt_contact, dt_flight=dt_flight, skin=float(skin), horizon=float(horizon),
-                contacts=int(np.count_nonzero(d > 0)), t_contact=t_c)
+                contacts=int(np.count_nonzero(d > 0)), t_contact=t_c, v_hi=float(v_hi))
 
 
 def _swept_pairs(s: Spheres, fast: np.ndarray, horizon: float, look: float, near):
@@ -285,16 +285,15 @@ def _swept_pairs(s: Spheres, fast: np.ndarray, horizon: float, look: float, near
     return i, j, s.r[i] + s.r[j] - np.linalg.norm(s.x[j] - s.x[i], axis=1)
 
 
-def _neighbours(lmp, cur: Spheres, skin: float, step: float):
-    """Skin, bins as wide as the reach (at most 200^3; nsq for few spheres or a flat set) and the time step."""
+def _neighbour_commands(cur: Spheres, skin: float) -> list[str]:
+    """Skin, bins as wide as the reach rounded up to half an octave (at most 200^3; nsq for few
+    spheres or a flat set): the same commands from chunk to chunk while nothing moves much."""
     reach = 2.0 * float(cur.r.max()) + skin
     ext = np.ptp(cur.x, axis=0)
     if len(cur) <= 256 or float(ext.min()) < reach / 50.0:
-        lmp.command(f"neighbor {num(skin, 'skin')} nsq")
-    else:
-        lmp.command(f"neighbor {num(skin, 'skin')} bin")
-        lmp.command(f"neigh_modify binsize {num(max(reach, float(ext.max()) / 200.0), 'binsize')}")
-    lmp.command(f"timestep {num(step, 'dt')}")
+        return [f"neighbor {num(skin, 'skin')} nsq"]
+    return [f"neighbor {num(skin, 'skin')} bin",
+            f"neigh_modify binsize {num(_round_up(max(reach, float(ext.max()) / 200.0), 2), 'binsize')}"]
 
 
 def design(s: Spheres, g: Granular, G: float = G_SI) -> dict:
@@ -353,6 +352,9 @@ class _GranularRun:
     e_initial: float | None = None  # energy before the first chunk [J]
     a_max: float = 0.0  # the largest acceleration at the end of the last chunk [m/s^2]
     merges_before: float = 0.0  # mergers of the runs before a resume
+    setup: bool = True  # the next run needs LAMMPS's set-up (pre yes)
+    last_ncmd: list | None = None  # the neighbour commands of the last run
+    last_skin: float | None = None
     t_ck: float = 0.0  # wall clock of the last checkpoint
 
 
@@ -379,7 +381,8 @@ def run_granular(spheres: Spheres, t_end: float, *, granular: Granular | None = 
     parts, the total energy (kinetic + gravity, J), the largest overlap / radius, the largest
     aggregate's mass and spheres (contact graph), the bound mass and the number of aggregates.
 
-    checkpoint: path (.npz) of a checkpoint written every ``checkpoint_every`` wall seconds (with
+    checkpoint: path (.npz) of a checkpoint written at the first restart point (every RESTART_EVERY
+    chunks) after ``checkpoint_every`` wall seconds (with
     the LAMMPS restart file ``<checkpoint>.<step>.restart`` beside it, which holds the contact
     histories); a run that finds a valid one for the same spheres continues from it to the same
     answer (``resume=False`` ignores it). result: path where the final state is written
@@ -481,6 +484,7 @@ def _set_up(lmp, datafile: str, g: Granular, des: dict, mk: dict | None, *, G, g
     cmds += commands.granular_dynamics(G=G, gravity=gravity, theta=theta, order=order)
     if mk is not None:
         cmds += commands.granular_merge(G=G, f_v=mk["f_v"], f_w=mk["f_w"], overlap=mk["overlap"])
+        cmds += ["variable gr_ndead equal count(gr_dead)"]
     cmds += ["thermo_style custom step atoms", "thermo 0"]
     for c in cmds:
         lmp.command(c)
@@ -539,6 +543,11 @@ def _chunk_size(run: _GranularRun, cur: Spheres) -> tuple[float, int, dict]:
     g = run.g
     rule = contact_step(cur, run.des["youngs_modulus"], g.poisson_ratio, g.steps_per_contact, a_max=run.a_max,
                         dt_max=run.dt_max, skin=run.skin)
+    if run.skin is None:  # keep the last skin while it is 1-4 times the rule's (fewer set-ups, below)
+        want = rule["skin"]
+        skin = run.last_skin if (run.last_skin and want <= run.last_skin <= 4.0 * want) else _round_up(want, 2)
+        flight = skin / (2.0 * rule["v_hi"]) if rule["v_hi"] > 0 else math.inf
+        rule = dict(rule, skin=skin, dt_flight=flight, dt=float(min(rule["dt_contact"], flight, run.dt_max)))
     # the rule's step and horizon rounded down to 1/16 and 1/4 of an octave: they follow the state,
     # and runs on 1 and 2 ranks, whose states differ by round-off, must take the same steps
     step = float(run.dt) if run.dt is not None else run.step_scale * _round_down(rule["dt"], 16)
@@ -550,6 +559,11 @@ def _chunk_size(run: _GranularRun, cur: Spheres) -> tuple[float, int, dict]:
     if n * step > left:
         step = left / n
     return step, n, rule
+
+
+def _round_up(x: float, per_octave: int) -> float:
+    """x rounded up to the grid 2^(k / per_octave)."""
+    return 2.0 ** (math.ceil(per_octave * math.log2(x)) / per_octave) if (math.isfinite(x) and x > 0) else x
 
 
 def _round_down(x: float, per_octave: int) -> float:
@@ -601,26 +615,41 @@ def _chunk(run: _GranularRun, cur: Spheres, bar):
     leave and the chunk is recorded (history, progress, callback, checkpoint)."""
     lmp = run.lmp
     if run.e_initial is None:  # the energy and the forces at the start (run 0 evaluates them)
-        _neighbours(lmp, cur, SKIN_MIN * float(np.median(cur.r)), 1.0)
+        for c in _neighbour_commands(cur, SKIN_MIN * float(np.median(cur.r))):
+            lmp.command(c)
         lmp.command("run 0 post no")
         run.e_initial = _energy(run, cur)
         run.a_max = _a_max(lmp)
     step, n, rule = _chunk_size(run, cur)
-    _neighbours(lmp, cur, rule["skin"], step)
+    ncmd = _neighbour_commands(cur, rule["skin"])
+    if ncmd != run.last_ncmd:
+        for c in ncmd:
+            lmp.command(c)
+        run.last_ncmd, run.setup = ncmd, True
+    run.last_skin = rule["skin"]
+    lmp.command(f"timestep {num(step, 'dt')}")
     s_before = int(lmp.get_thermo("step"))
     n_start = len(cur)
     t0 = _time.perf_counter()
-    lmp.command(f"run {integer(n, 'steps')}")
+    # "pre no" unless atoms left or the neighbour settings changed: a run's set-up recomputes the
+    # forces with the full-step velocities (damping, friction: the chunk boundary would show, 2e-2 m
+    # in 60 chunks of a 120-sphere collapse) and on 2 ranks moves contacts across the ranks' border
+    # away from 1 rank's (docs/granular.md, "Chunks, ranks and restarts"); the step itself may change
+    lmp.command(f"run {integer(n, 'steps')}" + ("" if run.setup else " pre no"))
+    run.setup = False
     done = int(lmp.get_thermo("step")) - s_before
     run.t += done * step
     run.steps += done
     run.chunks += 1
-    if run.merging:  # absorbed spheres (group gr_dead) leave between runs
+    if run.merging and lmp.extract_variable("gr_ndead") > 0:  # absorbed spheres leave between runs
         lmp.command("delete_atoms group gr_dead compress no")
+        run.setup = True
     cur = _gather_spheres(lmp)
     en = _energy(run, cur)
     run.a_max = _a_max(lmp)
+    n_before = len(cur)
     cur = _remove_escapers(run, cur, early=run.escape_early)
+    run.setup |= len(cur) != n_before
     ov = overlaps(cur)
     merges = _merges(run)
     w_run = _time.perf_counter() - t0
@@ -637,8 +666,10 @@ def _chunk(run: _GranularRun, cur: Spheres, bar):
                     eta=_hms(left))
     if run.callback is not None:
         run.callback(run.history[-1], lmp)
-    if run.checkpoint and _time.perf_counter() - run.t_ck >= run.checkpoint_every:
-        _write_checkpoint(run, cur)
+    if run.chunks % RESTART_EVERY == 0:  # a restart point: the next run sets up, as a resumed one
+        run.setup = True
+        if run.checkpoint and _time.perf_counter() - run.t_ck >= run.checkpoint_every:
+            _write_checkpoint(run, cur)
 
 
 def _a_max(lmp) -> float:
@@ -666,6 +697,10 @@ def _merges(run: _GranularRun) -> float:
 # ---------------------------------------------------------------------------------------------
 # checkpoints: <checkpoint>.npz (rank 0, nbody's format) + the LAMMPS restart file it names
 CHECKPOINT_KIND = "pyrotsph granular checkpoint"
+#: every this many chunks a restart point: the next run sets up (pre yes) whether or not a
+#: checkpoint is written there, as a run resumed from one must (read_restart), so a resumed run
+#: continues bit for bit and the answer does not depend on when the wall clock let checkpoints be written
+RESTART_EVERY = 5
 
 
 def _write_checkpoint(run: _GranularRun, cur: Spheres):
@@ -681,7 +716,7 @@ def _write_checkpoint(run: _GranularRun, cur: Spheres):
     if run.comm.rank == 0:
         meta = dict(kind=CHECKPOINT_KIND, version=CHECKPOINT_VERSION, fingerprint=run.fp, t=run.t, steps=run.steps,
                     chunks=run.chunks, wall=run.wall, mass_initial=run.mass_initial, history=run.history,
-                    e_initial=run.e_initial, a_max=run.a_max, merges=_merges(run), lammps_step=step, t_end=run.t_end,
+                    e_initial=run.e_initial, a_max=run.a_max, merges=_merges(run), last_skin=run.last_skin, lammps_step=step, t_end=run.t_end,
                     restart=os.path.basename(rst))
         _write_npz(run.checkpoint, meta, _arrays(cur, run.escaped))
         for old in glob.glob(glob.escape(run.checkpoint) + ".*.restart"):
@@ -714,6 +749,7 @@ def _resume(run: _GranularRun, ck, path: str):
     run.t, run.steps, run.chunks, run.wall = float(meta["t"]), int(meta["steps"]), int(meta["chunks"]), float(meta["wall"])
     run.e_initial, run.merges_before = meta.get("e_initial"), float(meta.get("merges", 0.0))
     run.a_max = float(meta.get("a_max", 0.0))
+    run.last_skin = meta.get("last_skin")
     _log(f"granular phase resumed from {path} at t = {run.t:.6g} s ({run.steps} steps)")
 
 

@@ -210,16 +210,17 @@ def test_one_and_two_ranks_agree(tmp_path, merge):
     contact rule): the same spheres, steps, contacts (and with merging the same mergers and
     surviving IDs) on 1 and 2 ranks, positions within 1e-6 and velocities within 1e-4 of their
     range (merging: see below).
-    Bit-identical until a contact between spheres owned by the two ranks is carried over a chunk
-    boundary (run N pre yes): then 2 ranks leave 1 rank by a jump, not by round-off growth
-    (with dt 0.17 s and 100-step chunks: 0 up to chunk 58, 5.4e-5 m at chunk 59, 0.29 m of 1.2 km
-    at 0.5 free-fall times; the same on main, whose 500-step chunks happened not to cross one;
-    a 1e-15 change of one velocity on 1 rank grows to 1e-9 m only). Measured with the rule
-    (7 chunks): 5.0e-8 of the range in x, 3.2e-5 in v; with merging, which amplifies it (the
-    same 1e-15 change on 1 rank gives 3.5e-7 at 0.8 free-fall times), the same mergers and
-    surviving IDs, 1,838 and 1,933 steps (the step follows the state),
-    9e-4 in x and 1.9e-2 in v (tolerances 1e-2 and 5e-2). The defect (pair granular's contact
-    history across ranks at a run's setup, newton on) is not fixed."""
+    Chunks follow each other with `run N pre no` (docs/granular.md, "Chunks, ranks and restarts");
+    where a run must set up (every 5th chunk, after deletions, new neighbour settings), a contact
+    between spheres owned by the two ranks jumps away from 1 rank's (not round-off growth: with
+    dt 0.17 s and 100-step chunks all set up, 0 up to chunk 58, 5.4e-5 m at chunk 59; with pre no
+    throughout, bit-identical; a 1e-15 change of one velocity on 1 rank grows to 1e-9 m only).
+    Measured with the rule (7 chunks, one set-up): 1.4e-8 of the range in x, 5.5e-6 in v (all
+    set up: 5.0e-8, 3.2e-5; main, whose 500-step chunks crossed no such event: 5e-14). With
+    merging, a set-up after every chunk with mergers: the same mergers and surviving IDs, 1,838 and
+    1,933 steps (the step follows the state), 9e-4 in x and 1.9e-2 in v (tolerances 1e-2, 5e-2).
+    The defect (pair granular's contact history across ranks at a run's set-up, newton on) is not
+    fixed."""
     script = os.path.join(REPO, "tests", "scripts", "granular_ranks.py")
     out = {}
     for n in (1, 2):

@@ -40,7 +40,7 @@ def test_hybrid_against_all_granular():
     """A hand-off-like cloud (the step test's, seed 3) for 8000 s: all granular, and the hybrid
     with the switch at 5000 s. Measured: M_LR / M 0.745 in both at 8000 s; the hybrid's largest
     aggregate at the switch b/a 0.919, c/a 0.896, porosity 0.502 against the all-granular end's
-    0.930, 0.904, 0.480 (the late fallback it does not resolve); 9,334 against 14,923 steps.
+    0.929, 0.903, 0.480 (the late fallback it does not resolve); 9,554 against 15,151 steps.
     On seed 1 the hybrid's M_LR was 0.725 against 0.740 and its shape at the switch 0.04-0.06 from
     the end's (the fallback still growing the body): the shape is that of the switch."""
     s = fragment_cloud(200, 2000.0, ejecta_fraction=0.3, v_max=20.0, period_h=5.0, seed=3)

@@ -50,12 +50,13 @@ def test_free_flight_and_the_fast_early_phase():
     h = res.history
     first, last = h[0], h[-2]  # (the last chunk is shortened to end at t_end)
     # measured: 0.18-0.19 s while the fast ones are near the body (their imminent contacts and
-    # their flight), 0.24-0.27 s once they are out (the flight against the largest skin,
-    # 0.5 r_med), 0.54-0.69 s once they have left (from 42 s on: the contacts of the body)
+    # their flight), 0.26-0.31 s once they are out (the flight against the largest skin,
+    # 0.5 r_med rounded up), 0.62-0.68 s once they have left (from 45 s on: the body's contacts)
     rounded = lambda x, t: t / 2 ** (1 / 16) < x["dt"] <= t  # the step: rounded down to 1/16 octave
     assert rounded(first, min(first["dt_flight"], first["dt_contact"])) and first["steps"] <= 5
-    assert any(rounded(x, x["dt_flight"]) and x["dt_flight"] < x["dt_contact"] and x["skin"] == pytest.approx(
-        0.5 * float(np.median(separate(s).r)), rel=0.05) for x in h)
+    r_med = float(np.median(separate(s).r))  # the skin: at most 0.5 r_med, rounded up to half an octave
+    assert any(rounded(x, x["dt_flight"]) and x["dt_flight"] < x["dt_contact"] and
+               0.5 * r_med <= x["skin"] <= 0.5 * r_med * 2**0.5 for x in h)
     assert rounded(last, last["dt_contact"]) and last["dt_contact"] <= last["dt_flight"]
     assert last["dt"] > 2 * first["dt"] and len(res.escaped) >= 9
     v_max = float(np.max(np.linalg.norm(s.v - s.momentum / s.mass, axis=1)))
@@ -74,7 +75,7 @@ def test_halving_the_step_leaves_the_largest_aggregate_in_place():
     at 0.3 v_esc..20 m/s; 3 % design overlap, t_c / 15) for 5000 s: fallback, escapes (16-22) and a
     largest aggregate of 0.70-0.74 M. Halving the step (step_scale 0.5) moves the ensemble means
     of M_LR / M, b/a, c/a and the porosity by at most 1 %, 0.005, 0.005, 0.005 (measured on seeds
-    1 and 3: M_LR identical, axis ratios within 2e-4, porosity 1e-4, 8,696-9,034 steps at the rule's
+    1 and 3: M_LR identical, axis ratios within 2e-4, porosity 1e-4, 8,766-9,254 steps at the rule's
     step; seeds 1-4 with the look-ahead before the swept paths of fast spheres: M_LR identical,
     axis ratios within 5e-4; single runs agree as closely as the means).
     Control: a fixed step 10 x the rule's (5 s) flings the body apart (M_LR 0.015)."""
