@@ -14,7 +14,6 @@ fallback's mass. Runs SPMD under MPI like both phases.
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 
 import numpy as np
@@ -98,4 +97,4 @@ def run_hybrid(spheres: Spheres, t_end: float, *, t_granular: float, granular=No
                                mass_initial=gr.mass_initial,
                                history=[dict(h, phase="granular") for h in gr.history] + tail,
                                end_reason=f"granular until {t_granular:g} s, then hard spheres: {hd.end_reason}")
-    return res, dataclasses.replace(gr)
+    return res, gr
