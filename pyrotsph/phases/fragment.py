@@ -40,7 +40,32 @@ def impactor_count(scene: Scene, target: Particles) -> int:
 
 def first_contact_time(a: Particles, b: Particles) -> float:
     """Earliest time [s] (negative if already in contact) at which some pair i in a, j in b comes
-    within h_i + h_j (the kernel support of the symmetrised h_ij) moving on straight lines."""
+    within h_i + h_j (the kernel support of the symmetrised h_ij) moving on straight lines.
+
+    Only the particles of a near b's path are paired (O(N_a) instead of O(N_a N_b)): by T, the
+    time b's centre takes to reach a's centre, a particle of a whose distance from that path
+    exceeds b's radius + the largest h_i + h_j + its own drift across the path cannot have come
+    within reach. If none of the near ones comes within reach by T, all of a is paired."""
+    c, vb = b.x.mean(0), b.v.mean(0)
+    ca, va = a.x.mean(0), a.v.mean(0)
+    u = vb - va
+    speed = float(np.linalg.norm(u))
+    if speed > 0.0 and len(a) > 256:
+        T = float(np.linalg.norm(ca - c)) / speed
+        uhat = u / speed
+        rel = a.x - c
+        rho = np.linalg.norm(rel - np.outer(rel @ uhat, uhat), axis=1)  # distance from b's path
+        reach = (float(np.linalg.norm(b.x - c, axis=1).max()) + float(a.h.max()) + float(b.h.max())
+                 + float(np.linalg.norm(a.v - va, axis=1).max()) * T)
+        near = rho <= reach * (1.0 + 1e-9)
+        sub = Particles(x=a.x[near], m=a.m[near], h=a.h[near], rho=a.rho[near], v=a.v[near])
+        t = _first_contact(sub, b) if near.any() else math.inf
+        if t <= T:
+            return t
+    return _first_contact(a, b)
+
+
+def _first_contact(a: Particles, b: Particles) -> float:
     t_first = math.inf
     for k in range(0, len(b), 256):  # (N_a x 256) at a time: small memory
         dx = b.x[None, k:k + 256] - a.x[:, None]
