@@ -118,7 +118,7 @@ def osph_nbody(out, handoff_npz, days, threads):
 
 def ours_scene(n, out):
     """The default experiment (inputs/default.toml) at n particles, its SPH phase T_SPH long,
-    the stabilisation run (not read from a cache), no N-body."""
+    the stabilisation run (into an empty cache of the run's own), no N-body."""
     import tomllib
 
     with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
@@ -127,7 +127,8 @@ def ours_scene(n, out):
     d["target"]["particles"] = n
     d["impactor"] = {"diameter": D_IMP, "speed": 5000.0, "angle_deg": 45.0}
     d["numerics"]["end_time"] = T_SPH
-    d["stabilization"]["cache"] = False
+    # a cache of this run's own (run_fragmentation reads the target the timed stabilisation made)
+    d["stabilization"]["cache_dir"] = os.path.join(out, "cache")
     d["reaccumulation"] = {"enabled": False}
     d["output"] = {"dir": out, "snapshots": 1, "dump": False}
     return d

@@ -488,10 +488,13 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
+  // compatible energy: the pair forces of the pairs within reach, in list order (a third of the
+  // list entries are skin pairs: one byte each says which), for compatible_kick's pair work
   if (COMPAT) {
     size_t npairs = 0;
     for (int ii = 0; ii < inum; ii++) npairs += numneigh[ilist[ii]];
-    fpair_store.resize(3 * npairs);
+    fpair_keep.resize(npairs);
+    fpair_store.clear();
   }
   size_t ip = 0;
   const double alpha = av_alpha, beta = av_beta, eps_n = as_n;
@@ -515,7 +518,7 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
       const double rsq = dx * dx + dy * dy + dz * dz;
       const double hsum = hi + h[j];
       if (rsq >= hsum * hsum) {
-        if (COMPAT) fpair_store[3 * ip] = fpair_store[3 * ip + 1] = fpair_store[3 * ip + 2] = 0.0;
+        if (COMPAT) fpair_keep[ip] = 0;
         continue;
       }
       const double hij = 0.5 * hsum;
@@ -564,9 +567,10 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
       f[j][1] -= mimj * ay;
       f[j][2] -= mimj * az;
       if (COMPAT) {
-        fpair_store[3 * ip] = mimj * ax;
-        fpair_store[3 * ip + 1] = mimj * ay;
-        fpair_store[3 * ip + 2] = mimj * az;
+        fpair_keep[ip] = 1;
+        fpair_store.push_back(mimj * ax);
+        fpair_store.push_back(mimj * ay);
+        fpair_store.push_back(mimj * az);
       } else if (AV && pi_ij != 0.0) {
         const double w = 0.5 * pi_ij * (dvx * gx + dvy * gy + dvz * gz);
         dei += mj * w;
@@ -638,14 +642,15 @@ void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
-  size_t ip = 0;
+  size_t ip = 0, kp = 0;
   for (int ii = 0; ii < inum; ii++) {
     const int i = ilist[ii];
     const int *jlist = firstneigh[i];
     double dui = 0.0;
     for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
+      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
       const int j = jlist[jj] & NEIGHMASK;
-      const double *fp = &fpair_store[3 * ip];
+      const double *fp = &fpair_store[3 * kp++];
       const double w = 0.5 * dtk *
           (fp[0] * (vbar[i][0] - vbar[j][0]) + fp[1] * (vbar[i][1] - vbar[j][1]) +
            fp[2] * (vbar[i][2] - vbar[j][2]));
@@ -710,5 +715,5 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
 double PairRotSPHSolid::memory_usage()
 {
   return (double) nmax * (3 + 6 + 6 + 6 + 9 + 1 + 3 + 1 + 15) * sizeof(double) + nmax * sizeof(int) +
-      fpair_store.capacity() * sizeof(double);
+      fpair_store.capacity() * sizeof(double) + fpair_keep.capacity();
 }

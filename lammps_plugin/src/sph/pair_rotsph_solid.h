@@ -80,7 +80,8 @@ class PairRotSPHSolid : public Pair {
   double **xsum = nullptr;
 
   // compatible energy: pairwise forces of the last evaluation, in neighbour-list order
-  std::vector<double> fpair_store;
+  std::vector<double> fpair_store;    // compatible energy: forces of the pairs within reach
+  std::vector<unsigned char> fpair_keep;    // per list entry: 1 if within reach (its force stored)
 
   int comm_mode = 0;
   enum { COMM_STATE = 1, COMM_BALSARA = 2, COMM_VBAR = 3 };

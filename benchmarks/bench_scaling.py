@@ -1,0 +1,112 @@
+"""SPH cost per particle-step against N, 10k to 1M particles, on 1 and 2 ranks (issue 23 item 4;
+docs/performance.md): the default scene's target (unstabilised: a lattice at rest, spinning
+with P = 3 h) and impactor, the default numerics, a few steps of the impact's start.
+
+    .venv/bin/python benchmarks/bench_scaling.py [--sizes 10000,100000,1000000] [--ranks 1,2] [--steps 20]
+
+Per case: wall time of the steps (after a set-up run), cost per particle-step, the per-rank
+memory LAMMPS reports and the peak RSS per rank over the empty start-up, and the gravity fix's
+gather + tree build and walk times of its last evaluation (slowest rank). The 1M case runs
+--steps-large steps. Results: benchmarks/results/scaling.json (appended).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+RESULTS = os.path.join(HERE, "results", "scaling.json")
+PY = sys.executable
+
+
+def _worker(n, steps, out, result):
+    import resource
+
+    import numpy as np
+    import tomllib
+    from mpi4py import MPI
+
+    from pyrotsph.engine.lmp import new_lammps
+    from pyrotsph.particles import Particles
+    from pyrotsph.phases import SPHRun
+    from pyrotsph.phases.fragment import impactor_particles
+    from pyrotsph.phases.stabilize import target_particles
+    from pyrotsph.scene import scene_from_dict
+
+    comm = MPI.COMM_WORLD
+    new_lammps().close()
+    rss0 = comm.allgather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
+        d = tomllib.load(f)
+    d["target"]["particles"] = n
+    d["output"] = {"dir": out, "dump": False}
+    scene = scene_from_dict(d)
+    t0 = time.perf_counter()
+    tgt = target_particles(scene)
+    p = Particles.concat([tgt, impactor_particles(scene, tgt)])
+    t_build = time.perf_counter() - t0
+    run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=1.5 * scene.target.diameter)
+    t1 = time.perf_counter()
+    run.advance(0)
+    t2 = time.perf_counter()
+    run.advance(steps)
+    t3 = time.perf_counter()
+    g = [run.lmp.extract_fix("gravity", 0, 1, k) for k in range(7)]
+    mem = None
+    with open(run.logfile if comm.rank == 0 else os.devnull) as f:
+        for line in f if comm.rank == 0 else []:
+            if line.startswith("Per MPI rank memory allocation"):
+                mem = [float(x) * 2**20 for x in line.split("=")[1].split("Mbytes")[0].split("|")]
+    steps_done = run.step
+    run.close()
+    rss = comm.allgather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    if comm.rank == 0:
+        N = len(p)
+        json.dump(dict(N=N, ranks=comm.size, steps=steps_done, wall_steps_s=t3 - t2, setup_s=t2 - t1,
+                       particles_s=t_build, s_per_particle_step=(t3 - t2) / (N * max(steps_done, 1)),
+                       lammps_memory_per_rank_bytes=mem, peak_rss_over_empty_bytes=[r - r0 for r, r0 in zip(rss, rss0)],
+                       gravity={"evaluations": g[0], "gather_build_s": g[3], "walk_s": g[4]}),
+                  open(result, "w"))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("cmd", nargs="?", default="run", choices=["run", "_worker"])
+    ap.add_argument("args", nargs="*")
+    ap.add_argument("--sizes", default="10000,100000,1000000")
+    ap.add_argument("--ranks", default="1,2")
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--steps-large", type=int, default=5)
+    a = ap.parse_args(argv)
+    if a.cmd == "_worker":
+        n, steps, out, result = a.args
+        return _worker(int(n), int(steps), out, result)
+    rows = json.load(open(RESULTS)) if os.path.exists(RESULTS) else []
+    for n in [int(x) for x in a.sizes.split(",")]:
+        for r in [int(x) for x in a.ranks.split(",")]:
+            out = os.path.join(REPO, "runs", "scaling", f"n{n}_r{r}")
+            os.makedirs(out, exist_ok=True)
+            res = os.path.join(out, "result.json")
+            steps = a.steps if n < 500000 else a.steps_large
+            mpirun = os.path.join(os.path.dirname(PY), "mpirun")
+            cmd = ([mpirun, "-np", str(r)] if r > 1 else []) + [PY, os.path.abspath(__file__), "_worker", str(n), str(steps), out, res]
+            load0 = os.getloadavg()[0]
+            with open(os.path.join(out, "run.log"), "w") as log:
+                rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+            if rc != 0:
+                raise SystemExit(f"bench_scaling: n={n} ranks={r} failed ({rc}), see {out}/run.log")
+            row = dict(json.load(open(res)), load=[load0, os.getloadavg()[0]],
+                       started=time.strftime("%Y-%m-%d %H:%M:%S"))
+            rows.append(row)
+            print(json.dumps({k: row[k] for k in ("N", "ranks", "steps", "s_per_particle_step", "load")}), flush=True)
+            os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
+            json.dump(rows, open(RESULTS, "w"), indent=1)
+
+
+if __name__ == "__main__":
+    main()
