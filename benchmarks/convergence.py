@@ -252,8 +252,9 @@ def table(args):
                     else:
                         cells.append("")
                 rk = richardson(sorted(e), [e[n][0] for n in sorted(e)])
+                why = "needs 3 N" if len(e) < 3 else "not monotone"
                 lines.append(f"| {label} | " + " | ".join(cells) + " | " +
-                             (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else "not monotone | |"))
+                             (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else f"{why} | |"))
         # cost per phase of the main body, first seed
         lines.append(f"\n**{case}: cost per phase** (seed 1234; wall / CPU summed over ranks; peak RSS over the empty start-up, all ranks)\n")
         lines.append("| N | ranks | load | stabilisation | fragmentation | reaccumulation + analysis | peak RSS / particle |")
