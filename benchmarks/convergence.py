@@ -205,9 +205,10 @@ def ensemble(rows, key, body="main"):
             for n, v in sorted(by.items())}
 
 
-def richardson(ns, f):
+def richardson(ns, f, se=None):
     """Observed order p and the extrapolated value from the three finest points, f(h) = f* + C h^p
-    with h = N^(-1/3); None where the differences do not shrink monotonically."""
+    with h = N^(-1/3); None where the differences do not shrink monotonically, or where the last
+    one is within twice its noise (se: the points' standard errors; nan = unknown, taken as 0)."""
     if len(ns) < 3:
         return None
     h = np.asarray(ns[-3:], dtype=float) ** (-1.0 / 3.0)
@@ -215,6 +216,10 @@ def richardson(ns, f):
     d1, d2 = f2 - f1, f3 - f2
     if d1 == 0 or d1 * d2 <= 0 or abs(d2) >= abs(d1):
         return None
+    if se is not None:
+        e2, e3 = (0.0 if x != x else x for x in se[-2:])
+        if abs(d2) < 2.0 * np.hypot(e2, e3):
+            return None
     from scipy.optimize import brentq
 
     g = lambda p: (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - d1 / d2
@@ -224,6 +229,12 @@ def richardson(ns, f):
         return None
     C = d2 / (h[2] ** p - h[1] ** p)
     return {"order": float(p), "extrapolated": float(f3 - C * h[2] ** p)}
+
+
+def _within_noise(e, ns):
+    (m2, s2, _), (m3, s3, _) = e[ns[-2]], e[ns[-1]]
+    s2, s3 = (0.0 if x != x else x for x in (s2, s3))
+    return abs(m3 - m2) < 2.0 * np.hypot(s2, s3)
 
 
 def table(args):
@@ -251,8 +262,10 @@ def table(args):
                         cells.append(f"{m:.4g}" + (f" ± {se:.2g}" if se == se else "") + f" ({c})")
                     else:
                         cells.append("")
-                rk = richardson(sorted(e), [e[n][0] for n in sorted(e)])
-                why = "needs 3 N" if len(e) < 3 else "not monotone"
+                ns_e = sorted(e)
+                rk = richardson(ns_e, [e[n][0] for n in ns_e], [e[n][1] for n in ns_e])
+                why = "needs 3 N" if len(e) < 3 else (
+                    "last step within noise" if _within_noise(e, ns_e) else "not monotone")
                 lines.append(f"| {label} | " + " | ".join(cells) + " | " +
                              (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else f"{why} | |"))
         # cost per phase of the main body, first seed
