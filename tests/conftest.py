@@ -62,3 +62,13 @@ def expect_error(lmp, cmd, *words):
     msg = str(e.value)
     for w in words:
         assert w in msg, f"{cmd!r}: message {msg!r} does not mention {w!r}"
+
+
+def damaged_versions(path):
+    """Overwrite the file at path with damaged versions of itself (text, then its first half),
+    yielding after each; the good bytes are yielded too, for putting it back."""
+    good = open(path, "rb").read()
+    for bad in (b"not a checkpoint", good[: len(good) // 2]):
+        with open(path, "wb") as f:
+            f.write(bad)
+        yield good

@@ -60,9 +60,14 @@ def neighbors(skin: float, h_collections: list[float] | None = None) -> list[str
     displacement plus h growth); ``multi`` size collections when bounds are given."""
     if not h_collections:
         return [f"neighbor {num(skin, 'skin')} bin", "neigh_modify every 1 delay 0 check yes"]
-    bounds = " ".join(num(b, "h collection") for b in h_collections)
     return [f"neighbor {num(skin, 'skin')} multi", "neigh_modify every 1 delay 0 check yes",
-            f"neigh_modify collection/interval {integer(len(h_collections), 'collections')} {bounds}"]
+            collections(h_collections)]
+
+
+def collections(h_collections: list[float]) -> str:
+    """``neigh_modify collection/interval``: the bounds of 2h [m] of :func:`size_collections`."""
+    bounds = " ".join(num(b, "h collection") for b in h_collections)
+    return f"neigh_modify collection/interval {integer(len(h_collections), 'collections')} {bounds}"
 
 
 def material(scene: Scene) -> str:

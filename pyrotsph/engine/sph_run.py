@@ -134,7 +134,7 @@ class SPHRun:
         bounds = commands.size_collections(gather(self.lmp, "radius"))
         if bounds != self._collections:
             self._collections = bounds
-            self.lmp.command(commands.neighbors(self.skin, bounds)[-1])
+            self.lmp.command(commands.collections(bounds))
         # always a full set-up (neighbour lists built anew); the phases also continue from their
         # saved state after every chunk (checkpoint.continue_from), so a run resumed at a chunk
         # boundary sums its neighbours in the same order as an uninterrupted run, on any number

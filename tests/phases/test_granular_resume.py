@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, damaged_versions
 from pyrotsph.phases.granular import run_granular
 from pyrotsph.phases.nbody import fragment_cloud, load_result
 from pyrotsph.scene import Granular
@@ -68,10 +68,7 @@ def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     assert 0.5 < lr[-1] < 1 and all(0 < float(r["bound_mass"]) <= m0 * (1 + 1e-12) for r in rows)
     assert int(float(rows[-1]["aggregates"])) >= 1
     # damaged: text, or a truncated file
-    good = open(ck, "rb").read()
-    for bad in (b"not a checkpoint", good[: len(good) // 2]):
-        with open(ck, "wb") as f:
-            f.write(bad)
+    for good in damaged_versions(ck):
         res = short(ck)
         assert "is unreadable" in capsys.readouterr().out
         same(res, ref)

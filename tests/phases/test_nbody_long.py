@@ -15,7 +15,7 @@ import pytest
 
 from pyrotsph.phases.handoff import Spheres
 from pyrotsph.phases.nbody import (default_length, fragment_cloud, load_result, run_reaccumulation, save_result)
-from conftest import REPO
+from conftest import REPO, damaged_versions
 
 HERE = os.path.join(REPO, "tests", "scripts")  # the helper scripts run under mpirun
 G, RHO = 6.674e-11, 2700.0
@@ -181,10 +181,7 @@ def test_checkpoint_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     # the final state on disk is the result
     same(load_result(tmp_path / "final.npz"), ref)
     # damaged checkpoints: a clear message and a clean start with the same answer
-    good = open(ck, "rb").read()
-    for bad in (b"not a checkpoint", good[: len(good) // 2]):
-        with open(ck, "wb") as f:
-            f.write(bad)
+    for _ in damaged_versions(ck):
         res = short(ck)
         assert "is unreadable" in capsys.readouterr().out
         same(res, ref)
