@@ -104,6 +104,7 @@ def main():
     ap.add_argument("--until", type=float, default=1800.0, help="hybrid: granular until this time [s]")
     ap.add_argument("--max-overlap", type=float, default=0.03)
     ap.add_argument("--steps-per-contact", type=float, default=15.0)
+    ap.add_argument("--gravity-reuse", type=float, default=2.0, help="[s] the gravity field held between tree evaluations")
     ap.add_argument("--ranks-check", type=float, default=0.0, help="[s] of granular for the 1- vs 2-rank comparison")
     ap.add_argument("--skip-hard", action="store_true", help="no hard-sphere reference")
     ap.add_argument("--only-ranks-check", action="store_true", help="only the --ranks-check run (e.g. on 1 rank)")
@@ -128,7 +129,7 @@ def main():
     if a.mode == "hybrid" and not a.only_ranks_check and not 0 < a.until < T:
         fail("--until", f"must be in (0, {T:g}) s, got {a.until!r}")
     try:
-        g = Granular(max_overlap=a.max_overlap, steps_per_contact=a.steps_per_contact)
+        g = Granular(max_overlap=a.max_overlap, steps_per_contact=a.steps_per_contact, gravity_reuse=a.gravity_reuse)
         g.validate("granular")
     except SceneError as e:
         print(f"pyrotsph: {e}", file=sys.stderr)
@@ -144,7 +145,8 @@ def main():
            "t_sim_s": T, "t_sim_days": T / 86400, "ranks": comm.size, "machine": platform.node(),
            "date": time.strftime("%Y-%m-%d %H:%M"), "load_at_start": uptime, "mode": a.mode,
            "until_s": a.until if a.mode == "hybrid" else None,
-           "granular_settings": {"max_overlap": g.max_overlap, "steps_per_contact": g.steps_per_contact},
+           "granular_settings": {"max_overlap": g.max_overlap, "steps_per_contact": g.steps_per_contact,
+                                 "gravity_reuse_s": g.gravity_reuse},
            "design": design(separate(s), g)}
     log = lambda *x: print(*x, flush=True) if comm.rank == 0 else None
 

@@ -96,22 +96,39 @@ def _worker(case, n, seed, path):
 
     scene = scene_from_dict(scene_dict(case, n, seed))
     twins = [("still", stationary_scene(scene)), ("main", scene)] if scene.target.period_h else [("main", scene)]
+    # a killed row resumes from its checkpoints: the cost of the attempts before is kept (each
+    # attempt's phases as far as they got), so the row's cost is the sum, not the last attempt's
+    partial = path + ".partial"
+    earlier = []
+    if comm.rank == 0 and os.path.exists(partial):
+        with open(partial) as f:
+            earlier = [json.loads(line) for line in f if line.strip()]
+        os.replace(partial, path + ".attempts")
+    attempt = {"attempt": len({e["attempt"] for e in earlier}) + 1 if earlier else 1}
     cost = {}
     for tag, sc in twins:
         marks = [("start", time.perf_counter(), *_usage(comm))]
+
+        def mark(phase):
+            marks.append((phase, time.perf_counter(), *_usage(comm)))
+            a, b = marks[-2], marks[-1]
+            c = {"wall_s": b[1] - a[1], "cpu_s": b[2] - a[2],
+                 "peak_rss_over_empty_bytes": [int(r - r0) for r, r0 in zip(b[3], rss0)]}
+            cost.setdefault(tag, {})[phase] = c
+            if comm.rank == 0:  # as it goes: what a kill would otherwise lose
+                with open(partial, "a") as f:
+                    f.write(json.dumps({**attempt, "twin": tag, "phase": phase, **c}) + "\n")
+
         _, info = stabilized_target(sc, workdir=sc.output.dir, progress=False)
-        marks.append(("stabilization", time.perf_counter(), *_usage(comm)))
+        mark("stabilization")
         run_fragmentation(sc, progress=False)
-        marks.append(("fragmentation", time.perf_counter(), *_usage(comm)))
+        mark("fragmentation")
         run_experiment(sc, progress=False, stationary_reference=(tag == "main" and len(twins) == 2))
-        marks.append(("reaccumulation+analysis", time.perf_counter(), *_usage(comm)))
-        cost[tag] = {b[0]: {"wall_s": b[1] - a[1], "cpu_s": b[2] - a[2],
-                            "peak_rss_over_empty_bytes": [int(r - r0) for r, r0 in zip(b[3], rss0)]}
-                     for a, b in zip(marks, marks[1:])}
+        mark("reaccumulation+analysis")
         cost[tag]["stabilization"]["cached"] = bool(info.get("cached"))
     if comm.rank == 0:
         with open(path, "w") as f:
-            json.dump({"cost": cost, "ranks": comm.size, "empty_rss_bytes": rss0}, f)
+            json.dump({"cost": cost, "ranks": comm.size, "empty_rss_bytes": rss0, "earlier_attempts": earlier}, f)
 
 
 # --- one row ------------------------------------------------------------------------------------
@@ -157,6 +174,8 @@ def run_row(case, n, seed, ranks):
     row = {"case": name, "scene": case, "N_requested": n, "seed": seed, "ranks": ranks,
            "wall_s": time.time() - t0, "load": [load0[0], os.getloadavg()[0]], "version": _git_version(),
            "cost": cost["cost"], "empty_rss_bytes": cost["empty_rss_bytes"],
+           # phases of attempts killed before (the row resumed from their checkpoints)
+           **({"earlier_attempts": cost["earlier_attempts"]} if cost.get("earlier_attempts") else {}),
            "main": _observables(main, d["target"].get("diameter", 10e3), d["impactor"]["speed"])}
     import h5py
 
@@ -237,6 +256,63 @@ def _within_noise(e, ns):
     return abs(m3 - m2) < 2.0 * np.hypot(s2, s3)
 
 
+NEEDED_KEYS = [("M_LR", "M_LR"), ("M_ej", "M_ej"), ("mu_ej", "mu_ej")]
+NEEDED_TOL = (0.01, 0.05, 0.10)
+
+
+def error_of_one_run(e, ns):
+    """{N: relative error of one run at N} against the finest N's value (or the Richardson
+    value where there is one): the bias |mean(N) - ref| and one run's seed scatter (the
+    standard deviation over the seeds, sqrt(count) x the standard error) and the reference's own
+    standard error added in quadrature; the finest N itself is the reference and gets no entry.
+    (ref, {N: error})."""
+    rk = richardson(ns, [e[n][0] for n in ns], [e[n][1] for n in ns])
+    ref = rk["extrapolated"] if rk else e[ns[-1]][0]
+    se_ref = 0.0 if rk or e[ns[-1]][1] != e[ns[-1]][1] else e[ns[-1]][1]
+    out = {}
+    for n in ns[:-1] if not rk else ns:
+        m, se, c = e[n]
+        sd = se * np.sqrt(c) if se == se else 0.0
+        out[n] = float(np.sqrt((m - ref) ** 2 + sd ** 2 + se_ref ** 2) / abs(ref)) if ref else float("nan")
+    return ref, out
+
+
+def needed(err: dict, tol: float):
+    """The smallest N whose error and every finer N's error are within tol; None if none is."""
+    ok = None
+    for n in sorted(err, reverse=True):
+        if not err[n] <= tol:
+            break
+        ok = n
+    return ok
+
+
+def needed_table(rows) -> list[str]:
+    """The table "N needed for X % in M_LR / M_ej / mu_ej" (docs/convergence.md)."""
+    lines = ["\n**N needed for a single run's error within X %** (against the finest N, or its Richardson value; "
+             "error = the bias, one run's seed scatter and the reference's standard error in quadrature; '> N' = not reached below the finest N)\n",
+             "| case | observable | reference (N) | error of one run at each N | " +
+             " | ".join(f"N for {int(t * 100)} %" for t in NEEDED_TOL) + " |",
+             "|---|---|---|---|" + "---|" * len(NEEDED_TOL)]
+    for case, body in (("default", "main"), ("default", "still"), ("qstar", "main")):
+        rs = [r for r in rows if r["scene"] == case]
+        for key, label in NEEDED_KEYS:
+            e = ensemble(rs, key, body)
+            if len(e) < 2:
+                continue
+            ns = sorted(e)
+            ref, err = error_of_one_run(e, ns)
+            cells = []
+            for t in NEEDED_TOL:
+                n = needed(err, t)
+                cells.append(f"{n // 1000}k" if n else f"> {max(err) // 1000}k")
+            name = f"{case} ({'P = 3 h' if body == 'main' else 'still'})" if case == "default" else case
+            lines.append(f"| {name} | {label} | {ref:.4g} ({ns[-1] // 1000}k) | " +
+                         ", ".join(f"{n // 1000}k {100 * x:.1f} %" for n, x in sorted(err.items())) +
+                         " | " + " | ".join(cells) + " |")
+    return lines
+
+
 def table(args):
     rows = read_rows()
     lines = []
@@ -290,6 +366,7 @@ def table(args):
             if len(pts) >= 2:
                 x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
                 lines.append(f"\nwall time of {ph} ∝ N^{np.polyfit(x, y, 1)[0]:.2f} ({len(pts)} points)")
+    lines += needed_table(rows)
     text = "\n".join(lines)
     print(text)
     if args.figure:

@@ -320,6 +320,9 @@ class Granular:
     merge: bool = False  # fix rotsph/merge merges pairs passing the method's tests (f_v, f_w); false: aggregates
     until: float | None = None  # hybrid: granular until this time [s] after the hand-off, then the aggregates
     # lumped and hard spheres to the end (docs/granular.md, "Hybrid"); None: granular to the end
+    gravity_reuse: float = 2.0  # [s]: the gravity field held this long between evaluations (the fix's
+    # `reuse`; 0 = every step): it changes on the dynamical time (~1000 s), and the tree was 78 % of a
+    # step on the 20k hand-off (docs/granular.md, "Gravity")
 
     def validate(self, path="reaccumulation.granular"):
         if self.youngs_modulus is not None:
@@ -337,6 +340,7 @@ class Granular:
         _bool(f"{path}.merge", self.merge)
         if self.until is not None:
             self.until = _num(f"{path}.until", self.until, 0, None, lo_open=True)
+        self.gravity_reuse = _num(f"{path}.gravity_reuse", self.gravity_reuse, 0, 3600.0)
 
 
 @dataclass

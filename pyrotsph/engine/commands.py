@@ -216,12 +216,16 @@ def granular_merge(*, G: float, f_v: float, f_w: float, overlap: str) -> list[st
             "neigh_modify exclude group gr_dead all"]
 
 
-def granular_dynamics(*, G: float, gravity: str | None, theta: float = 0.5, order: int = 2) -> list[str]:
+def granular_dynamics(*, G: float, gravity: str | None, theta: float = 0.5, order: int = 2,
+                      reuse: float = 0.0) -> list[str]:
     """fix nve/sphere on the live spheres and fix rotsph/gravity with homogeneous-sphere softening
-    (gravity "tree", "direct" or None); the gravity energy is the fix's scalar."""
+    (gravity "tree", "direct" or None; reuse [s]: the field held between evaluations, 0 = every
+    step); the gravity energy is the fix's scalar (of its last evaluation)."""
     out = ["fix gr_int gr_live nve/sphere"]
     if gravity is not None:
         kw = "method direct" if gravity == "direct" else f"theta {num(theta, 'theta')} order {integer(order, 'order')}"
+        if reuse > 0:  # held, and extrapolated linearly in time (a held field spins a turning body up)
+            kw += f" reuse {num(reuse, 'reaccumulation.granular.gravity_reuse')} extrapolate yes"
         out.append(f"fix gr_grav gr_live rotsph/gravity soften sphere G {num(G, 'G')} {kw}")
     return out
 

@@ -52,8 +52,37 @@ def path_arg(p, name="path") -> str:
     return p
 
 
+_M_MMAP_THRESHOLD = -3  # glibc malloc.h
+_MMAP_THRESHOLD_BYTES = 128 * 1024  # glibc's initial value, held fixed
+
+
+def return_freed_memory() -> bool:
+    """Hold glibc malloc's mmap threshold at its initial 128 KiB, so that large blocks are
+    mapped on their own and go back to the system when freed. glibc otherwise raises the
+    threshold after each large free (up to 32 MiB): the arrays that LAMMPS and the plugin
+    re-allocate at every run set-up then come from the heap and leave it fragmented. Measured
+    on the default scene's stabilisation at 50k particles, 1 rank: the free heap grew from 1.7
+    to 88 MB over 9 chunks (RSS 247 -> 366 MB); with the threshold held, RSS 236 -> 264 MB.
+    Once per process, before LAMMPS allocates; False where the C library is not glibc."""
+    global _malloc_set
+    if _malloc_set is None:
+        import ctypes
+        import ctypes.util
+
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+            _malloc_set = bool(libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES))
+        except (OSError, AttributeError):  # not glibc (no mallopt): nothing to hold
+            _malloc_set = False
+    return _malloc_set
+
+
+_malloc_set = None
+
+
 def new_lammps(*, log=None, screen=False, comm=None, args=()):
     preload_mpi()
+    return_freed_memory()
     from mpi4py import MPI
     import lammps
 

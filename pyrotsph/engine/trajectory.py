@@ -37,41 +37,60 @@ UNITS = {"time": "s", "position": "m", "velocity": "m s-1", "mass": "kg", "radiu
          "density": "kg m-3", "damage": "1", "removed": "1", "id": "1", "species": "1"}
 
 
-def frames(results) -> tuple[np.ndarray, list[dict]]:
-    """(ids, frames) of fragmentation.h5: every particle's id (ascending) and, per snapshot, a
-    dict of arrays over all of them (time, step, x, v, mass, h, rho, D, type, removed); a
-    particle absent from a snapshot (removed far away before it) takes its state at removal."""
+_FIELDS = ("x", "v", "mass", "h", "rho", "D", "type")
+
+
+def _read(group, keys=_FIELDS) -> dict:
+    return {k: group[k][()] for k in ("id",) + tuple(keys)}
+
+
+def frames(results):
+    """(ids, frames) of fragmentation.h5: every particle's id (ascending) and an iterator over the
+    snapshots, each a dict of arrays over all of them (time, step, x, v, mass, h, rho, D, type,
+    removed); a particle absent from a snapshot (removed far away before it) takes its state at
+    removal. The frames are read one at a time (a 100k run's 9 frames at once were ~1.4 kB per
+    particle, three times over, on rank 0)."""
     with h5py.File(os.fspath(results), "r") as f:
-        snaps = [f["snapshots"][k] for k in sorted(f["snapshots"])]
-        raw = [({k: g[k][()] for k in ("id", "x", "v", "mass", "h", "rho", "D", "type")},
-                float(g.attrs["time"]), int(g.attrs["step"])) for g in snaps]
-        esc = ({k: f["escaped"][k][()] for k in ("id", "x", "v", "mass", "h", "rho", "D", "type")}
-               if "escaped" in f and "id" in f["escaped"] else None)
-    ids = np.unique(np.concatenate([r[0]["id"] for r in raw] + ([esc["id"]] if esc is not None else [])))
-    out = []
-    for s, t, step in raw:
+        names = sorted(f["snapshots"])
+        esc = _read(f["escaped"]) if "escaped" in f and "id" in f["escaped"] else None
+        ids = np.unique(np.concatenate([f["snapshots"][k]["id"][()] for k in names]
+                                       + ([esc["id"]] if esc is not None else [])))
+        meta = [(float(f["snapshots"][k].attrs["time"]), int(f["snapshots"][k].attrs["step"])) for k in names]
+
+    def one(i):
+        with h5py.File(os.fspath(results), "r") as f:
+            s = _read(f["snapshots"][names[i]])
+        t, step = meta[i]
         fr = {"time": t, "step": step, "removed": np.ones(len(ids), np.int8)}
         where = np.searchsorted(ids, s["id"])
         fr["removed"][where] = 0
-        for k in ("x", "v", "mass", "h", "rho", "D", "type"):
+        gone = np.isin(esc["id"], s["id"], invert=True) if esc is not None else None
+        for k in _FIELDS:
             a = np.zeros((len(ids),) + s[k].shape[1:], s[k].dtype)
             a[where] = s[k]
             if esc is not None:
-                gone = np.isin(esc["id"], s["id"], invert=True)
                 a[np.searchsorted(ids, esc["id"][gone])] = esc[k][gone]
             fr[k] = a
         if esc is None and fr["removed"].any():
             raise ValueError(f"{results}: particles missing from a snapshot and not in /escaped")
-        out.append(fr)
-    return ids, out
+        return fr
+
+    return ids, (one(i) for i in range(len(names))), meta
+
+
+#: trajectory dataset -> (per-frame value from a frame, dtype); radius: of the sphere of its volume
+_DATASETS = (("position", lambda fr: fr["x"]), ("velocity", lambda fr: fr["v"]), ("mass", lambda fr: fr["mass"]),
+             ("radius", lambda fr: (3.0 * fr["mass"] / (4.0 * np.pi * fr["rho"])) ** (1.0 / 3.0)),
+             ("h", lambda fr: fr["h"]), ("density", lambda fr: fr["rho"]), ("damage", lambda fr: fr["D"]),
+             ("removed", lambda fr: fr["removed"]))
 
 
 def write(results, path):
     """Write the H5MD trajectory of fragmentation.h5 ``results`` to ``path`` (atomically: a
-    temporary file beside it, then renamed)."""
+    temporary file beside it, then renamed), one frame at a time."""
     from .. import __version__
 
-    ids, frs = frames(results)
+    ids, frs, meta = frames(results)
     tmp = os.fspath(path) + ".tmp"
     with h5py.File(tmp, "w") as f:
         h = f.create_group("h5md")
@@ -84,21 +103,27 @@ def write(results, path):
         box = p.create_group("box")
         box.attrs["dimension"] = np.int32(3)
         box.attrs["boundary"] = np.array([b"none"] * 3)
-        step = np.array([fr["step"] for fr in frs], np.int64)
-        time = np.array([fr["time"] for fr in frs], float)
-        radius = [(3.0 * fr["mass"] / (4.0 * np.pi * fr["rho"])) ** (1.0 / 3.0) for fr in frs]
-        for name, data in (("position", [fr["x"] for fr in frs]), ("velocity", [fr["v"] for fr in frs]),
-                           ("mass", [fr["mass"] for fr in frs]), ("radius", radius), ("h", [fr["h"] for fr in frs]),
-                           ("density", [fr["rho"] for fr in frs]), ("damage", [fr["D"] for fr in frs]),
-                           ("removed", [fr["removed"] for fr in frs])):
-            g = p.create_group(name)
-            g.create_dataset("step", data=step)
-            g.create_dataset("time", data=time).attrs["unit"] = UNITS["time"]
-            v = g.create_dataset("value", data=np.stack(data), compression="gzip", compression_opts=1)
-            if name == "position":
-                v.attrs["unit_si"] = UNITS[name]  # MDAnalysis refuses "m" as a unit (module docstring)
-            elif UNITS[name] != "1":
-                v.attrs["unit"] = UNITS[name]
+        step = np.array([m[1] for m in meta], np.int64)
+        time = np.array([m[0] for m in meta], float)
+        values, species = {}, None
+        for i, fr in enumerate(frs):
+            for name, get in _DATASETS:
+                a = np.asarray(get(fr))
+                if name not in values:
+                    g = p.create_group(name)
+                    g.create_dataset("step", data=step)
+                    g.create_dataset("time", data=time).attrs["unit"] = UNITS["time"]
+                    v = g.create_dataset("value", shape=(len(meta),) + a.shape, dtype=a.dtype,
+                                         chunks=(1,) + a.shape if a.size else None,
+                                         compression="gzip", compression_opts=1)
+                    if name == "position":
+                        v.attrs["unit_si"] = UNITS[name]  # MDAnalysis refuses "m" as a unit (module docstring)
+                    elif UNITS[name] != "1":
+                        v.attrs["unit"] = UNITS[name]
+                    values[name] = v
+                values[name][i] = a
+            if species is None:
+                species = fr["type"]
         p.create_dataset("id", data=ids)
-        p.create_dataset("species", data=frs[0]["type"] if frs else np.zeros(0, int))
+        p.create_dataset("species", data=species if species is not None else np.zeros(0, int))
     os.replace(tmp, path)

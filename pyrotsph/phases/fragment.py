@@ -364,10 +364,11 @@ def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
         if run.escaped:
             esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0]}
             ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
-        trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))
     _checkpoint(ph, st, finished=True)
     escaped_list = run.escaped
     run.close()
+    if comm.rank == 0:  # after the close: LAMMPS's memory is given back before the frames are read
+        trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))
     comm.Barrier()  # rank 0 has finished writing
     return FragmentationResult(results_file=results, final_state=st,
                                escaped=escaped_list, stabilization=ph.stab_info, scene=ph.scene,

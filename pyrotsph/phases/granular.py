@@ -481,7 +481,7 @@ def _set_up(lmp, datafile: str, g: Granular, des: dict, mk: dict | None, *, G, g
                                    restitution=g.restitution, friction=g.friction,
                                    rolling_stiffness=des["rolling_stiffness"], rolling_friction=g.rolling_friction,
                                    twisting=g.twisting, cohesion=g.cohesion, viscoelastic=des["viscoelastic"])
-    cmds += commands.granular_dynamics(G=G, gravity=gravity, theta=theta, order=order)
+    cmds += commands.granular_dynamics(G=G, gravity=gravity, theta=theta, order=order, reuse=g.gravity_reuse)
     if mk is not None:
         cmds += commands.granular_merge(G=G, f_v=mk["f_v"], f_w=mk["f_w"], overlap=mk["overlap"])
         cmds += ["variable gr_ndead equal count(gr_dead)"]

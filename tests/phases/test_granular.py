@@ -123,13 +123,14 @@ def test_cold_cloud_collapses_into_one_aggregate():
     """300 spheres (filling 0.2, slight spin) over 2.5 free-fall times with direct gravity: one
     aggregate of all 300, mass exact, momentum to 1e-15 of M v_ff, angular momentum to 1e-13,
     bulk density (DEEVE) below the grains' (measured 1571 vs 2700 kg/m^3: random loose packing),
-    energy dissipated."""
+    energy dissipated. The gravity field of every step (gravity_reuse 0): the contacts and direct
+    gravity conserve L exactly; a held field does not (tests/phases/test_granular_step.py)."""
     n, r = 300, 100.0
     Rc = r * (n / 0.2) ** (1 / 3)
     s = cold_cloud(n, Rc, r, RHO, spin=(0.0, 0.0, 2e-5), seed=3)
     tff = np.pi / 2 * np.sqrt(Rc**3 / (2 * G * s.mass))
-    res = run_granular(s, 2.5 * tff, granular=Granular(max_overlap=0.03, steps_per_contact=15), gravity="direct",
-                       chunk=1000)
+    res = run_granular(s, 2.5 * tff, granular=Granular(max_overlap=0.03, steps_per_contact=15, gravity_reuse=0.0),
+                       gravity="direct", chunk=1000)
     f = res.spheres
     assert len(f) + len(res.escaped) == n and len(res.escaped) == 0
     agg, frags = aggregates(f.m, f.x, f.v, f.r, f.omega)
@@ -284,20 +285,23 @@ def test_merging_in_a_collapsing_cloud_conserves_and_does_not_explode():
     are shrunk to fit among their neighbours, so their new overlaps cannot explode through the soft
     contacts (without the fit 27 spheres were flung out and the angular momentum changed by 2.5x
     its value). Measured: 74 merges, none escapes, mass 4e-16, momentum 3e-16 of M v_ff, angular
-    momentum 6e-15 relative; overlaps stay below the design 3 % (0.8 %)."""
+    momentum 6e-15 relative; overlaps stay below the design 3 % (0.8 %). With the gravity field of
+    every step (gravity_reuse 0); with the default held field (2 s, extrapolated; its rates start
+    again from 0 after each merger) the momentum is still exact and L moves by 3.7e-5 (measured)."""
     n, r = 120, 100.0
     Rc = r * (n / 0.2) ** (1 / 3)
     s = cold_cloud(n, Rc, r, RHO, spin=(0.0, 0.0, 2e-5), seed=3)
     tff = np.pi / 2 * np.sqrt(Rc**3 / (2 * G * s.mass))
-    res = run_granular(s, 2.5 * tff, granular=Granular(max_overlap=0.03, steps_per_contact=15, merge=True),
-                       gravity="direct", chunk=500)
-    f = res.spheres
-    assert len(res.escaped) == 0 and res.counters["merges"] > 20 and len(f) == n - res.counters["merges"]
-    assert f.mass == pytest.approx(s.mass, rel=1e-14)
-    assert np.linalg.norm(f.momentum - s.momentum) < 1e-14 * s.mass * math.sqrt(G * s.mass / Rc)
     L0 = s.angular_momentum()
-    assert np.linalg.norm(f.angular_momentum() - L0) < 1e-13 * np.linalg.norm(L0)
-    assert res.counters["max_overlap"] < 0.03
+    for reuse, tol_L in ((0.0, 1e-13), (2.0, 5e-5)):
+        res = run_granular(s, 2.5 * tff, granular=Granular(max_overlap=0.03, steps_per_contact=15, merge=True,
+                                                           gravity_reuse=reuse), gravity="direct", chunk=500)
+        f = res.spheres
+        assert len(res.escaped) == 0 and res.counters["merges"] > 20 and len(f) == n - res.counters["merges"]
+        assert f.mass == pytest.approx(s.mass, rel=1e-14)
+        assert np.linalg.norm(f.momentum - s.momentum) < 1e-14 * s.mass * math.sqrt(G * s.mass / Rc)
+        assert np.linalg.norm(f.angular_momentum() - L0) < tol_L * np.linalg.norm(L0)
+        assert res.counters["max_overlap"] < 0.03
 
 
 def _pull_off(cohesion, rate, eta=1500.0, T=320.0):

@@ -10,10 +10,11 @@ import pytest
 from pyrotsph.family.aggregates import aggregates
 from pyrotsph.phases.granular import contact_step, contact_time, run_granular, separate
 from pyrotsph.phases.handoff import Spheres
-from pyrotsph.phases.nbody import fragment_cloud
+from pyrotsph.phases.nbody import cold_cloud, fragment_cloud
 from pyrotsph.scene import Granular
 
 RHO = 2700.0
+G = 6.674e-11
 
 
 def test_contact_time_of_a_head_on_pair_and_of_a_resting_one():
@@ -94,6 +95,39 @@ def test_halving_the_step_leaves_the_largest_aggregate_in_place():
     assert np.all(np.abs(a[1:3] - b[1:3]) <= 0.005) and abs(a[3] - b[3]) <= 0.005
     bad, _ = _observables(fragment_cloud(200, 2000.0, ejecta_fraction=0.3, v_max=20.0, period_h=5.0, seed=1), dt=5.0)
     assert bad[0] < 0.5 * a[0]
+
+
+def test_gravity_reuse_leaves_the_largest_aggregate_in_place():
+    """The gravity field held for reaccumulation.granular.gravity_reuse seconds between
+    evaluations and extrapolated linearly in time (default 2 s; the field changes on the
+    dynamical time, ~1000 s here). On the step test's cloud (seed 1, tree gravity) M_LR is
+    identical with the field of every step, of 2 s and of 20 s, the axis ratios and the porosity
+    move by <= 1e-4 (measured; the step test's tolerances 1 %, 0.005, 0.005); 2 s: 2.6 s of wall
+    against 6.2 s. Angular momentum: a field only held spins a turning body up (the collapse of
+    test_cold_cloud_collapses_into_one_aggregate, 2 s: +2.4e-3 of L); extrapolated, 1.2e-6 at
+    2 s (6.0e-8 at 0.5 s, 1.9e-5 at 8 s: second order), momentum still to round-off."""
+    s = fragment_cloud(200, 2000.0, ejecta_fraction=0.3, v_max=20.0, period_h=5.0, seed=1)
+    obs = {}
+    for reuse in (0.0, 2.0, 20.0):
+        res = run_granular(s, 5000.0, granular=Granular(max_overlap=0.03, steps_per_contact=15, gravity_reuse=reuse))
+        f = res.spheres
+        agg, _ = aggregates(f.m, f.x, f.v, f.r, f.omega)
+        obs[reuse] = np.array([agg.mass[0] / s.mass, *agg.axis_ratios[0], agg.porosity[0]])
+        assert abs(res.mass_budget_error) < 1e-14
+    assert 0.6 < obs[0.0][0] < 0.8
+    for reuse in (2.0, 20.0):
+        assert abs(obs[reuse][0] / obs[0.0][0] - 1) <= 0.01
+        assert np.all(np.abs(obs[reuse][1:] - obs[0.0][1:]) <= 0.005)
+    # the collapse of test_granular's cold cloud, with the default reuse
+    n, r = 300, 100.0
+    Rc = r * (n / 0.2) ** (1 / 3)
+    c = cold_cloud(n, Rc, r, RHO, spin=(0.0, 0.0, 2e-5), seed=3)
+    tff = np.pi / 2 * np.sqrt(Rc**3 / (2 * G * c.mass))
+    res = run_granular(c, 2.5 * tff, granular=Granular(max_overlap=0.03, steps_per_contact=15), gravity="direct",
+                       chunk=1000)
+    L0 = c.angular_momentum()
+    assert np.linalg.norm(res.spheres.angular_momentum() - L0) < 2e-6 * np.linalg.norm(L0)
+    assert np.linalg.norm(res.spheres.momentum - c.momentum) < 1e-14 * c.mass * math.sqrt(G * c.mass / Rc)
 
 
 def test_bad_step_arguments():

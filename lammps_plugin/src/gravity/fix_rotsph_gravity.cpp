@@ -27,6 +27,7 @@ FixRotSPHGravity::FixRotSPHGravity(LAMMPS *lmp, int narg, char **arg) : Fix(lmp,
   global_freq = 1;
   energy_global_flag = 1;    // fix_modify energy yes adds the potential energy to thermo pe
   dynamic_group_allow = 1;
+  restart_global = 1;    // the atom count of the last evaluation: a resumed held field continues as it would have
 
   auto value = [&](int &i, const char *key) -> const char * {
     if (i + 1 >= narg) error->all(FLERR, "fix rotsph/gravity: keyword '{}' is missing its value", key);
@@ -72,6 +73,11 @@ FixRotSPHGravity::FixRotSPHGravity(LAMMPS *lmp, int narg, char **arg) : Fix(lmp,
       if (!(reuse >= 0.0) || !std::isfinite(reuse))
         error->all(FLERR, "fix rotsph/gravity: 'reuse' must be a time >= 0 s, got {}", reuse);
       reuse_set = true;
+    } else if (k == "extrapolate") {
+      const std::string v = value(i, "extrapolate");
+      if (v == "yes") extrapolate = true;
+      else if (v == "no") extrapolate = false;
+      else error->all(FLERR, "fix rotsph/gravity: 'extrapolate' must be yes or no, got '{}'", v);
     } else if (k == "method") {
       const std::string v = value(i, "method");
       if (v == "tree") direct = false;
@@ -82,10 +88,12 @@ FixRotSPHGravity::FixRotSPHGravity(LAMMPS *lmp, int narg, char **arg) : Fix(lmp,
       if (n < 1 || n > 1024) error->all(FLERR, "fix rotsph/gravity: 'leaf' must be 1..1024, got {}", n);
       opt.leaf_size = (int) n;
     } else
-      error->all(FLERR, "fix rotsph/gravity: unknown keyword '{}' (theta, order, soften, G, every, reuse, method, leaf)", k);
+      error->all(FLERR, "fix rotsph/gravity: unknown keyword '{}' (theta, order, soften, G, every, reuse, extrapolate, method, leaf)", k);
   }
   if (every_set && reuse_set)
     error->all(FLERR, "fix rotsph/gravity: use either 'every' (steps) or 'reuse' (time), not both");
+  if (extrapolate && !(every > 1 || reuse > 0.0))
+    error->all(FLERR, "fix rotsph/gravity: 'extrapolate yes' needs 'reuse' or 'every' (a held field)");
   tree = PyroSPH::GravityTree(opt);
   if (every > 1 || reuse > 0.0) cache_name = std::string("rotsph_gacc_") + id;
 }
@@ -96,8 +104,12 @@ void FixRotSPHGravity::post_constructor()
 {
   if (cache_name.empty()) return;
   int flag, cols;
+  const int want = extrapolate ? CACHE_X : 3;
   if (atom->find_custom(cache_name.c_str(), flag, cols) < 0)
-    modify->add_fix(fmt::format("{}_CACHE all property/atom d2_{} 3", id, cache_name));
+    modify->add_fix(fmt::format("{}_CACHE all property/atom d2_{} {}", id, cache_name, want));
+  else if (cols != want)
+    error->all(FLERR, "fix rotsph/gravity: its per-atom cache '{}' has {} columns, 'extrapolate {}' needs {}",
+               cache_name, cols, extrapolate ? "yes" : "no", want);
 }
 
 int FixRotSPHGravity::setmask() { return POST_FORCE | MIN_POST_FORCE; }
@@ -135,7 +147,17 @@ bool FixRotSPHGravity::due() const
 
 void FixRotSPHGravity::post_force(int)
 {
-  if (due()) evaluate();
+  bool now_due = due();
+  if (!now_due && !cache_name.empty()) {
+    // a held field is stale once atoms leave the group (mergers, deletions): a survivor's new
+    // mass times its old acceleration no longer sums to zero momentum
+    bigint mine = 0, all = 0;
+    for (int i = 0; i < atom->nlocal; i++)
+      if (atom->mask[i] & groupbit) mine++;
+    MPI_Allreduce(&mine, &all, 1, MPI_LMP_BIGINT, MPI_SUM, world);
+    now_due = all != last_count;
+  }
+  if (now_due) evaluate();
   apply();
 }
 
@@ -159,7 +181,13 @@ void FixRotSPHGravity::evaluate()
   c_build = ta[2];
   c_walk = ta[3];
 
-  if (!cache_name.empty()) store_cache();
+  bigint count = 0, mine = nmine;
+  MPI_Allreduce(&mine, &count, 1, MPI_LMP_BIGINT, MPI_SUM, world);
+  // a rate of change across a merger would mix the masses before and after it (its sum over
+  // the group would no longer be zero momentum): after one, the rates start again from 0
+  // (a fresh fix, last_count -1: the atoms' own flags, 0 from a data file, kept in a restart file)
+  if (!cache_name.empty()) store_cache(last_count < 0 || count == last_count);
+  last_count = count;
   last_step = update->ntimestep;
   last_time = now();
   nevals++;
@@ -262,7 +290,7 @@ void FixRotSPHGravity::sum_results(int nmine, int n)
 }
 
 // The accelerations into the per-atom cache (used until the next evaluation).
-void FixRotSPHGravity::store_cache()
+void FixRotSPHGravity::store_cache(bool same_atoms)
 {
   const int nlocal = atom->nlocal;
   const int *mask = atom->mask;
@@ -270,10 +298,23 @@ void FixRotSPHGravity::store_cache()
   const int ic = atom->find_custom(cache_name.c_str(), flag, cols);
   if (ic < 0) error->all(FLERR, "fix rotsph/gravity: its per-atom cache '{}' has gone", cache_name);
   double **cache = atom->darray[ic];
+  const double t = now();
   int k = 0;
   for (int i = 0; i < nlocal; i++) {
     if (!(mask[i] & groupbit)) continue;
-    for (int d = 0; d < 3; d++) cache[i][d] = acc[3 * k + d];
+    double *c = cache[i];
+    if (extrapolate) {
+      // the rate of change from this atom's previous evaluation (its own time: atoms that
+      // migrate, arrive from a restart file or were never evaluated carry theirs); none yet: 0
+      const double span = t - c[6];
+      const bool valid = same_atoms && c[7] == 1.0;
+      for (int d = 0; d < 3; d++)
+        if (valid && span > 0.0) c[3 + d] = (acc[3 * k + d] - c[d]) / span;
+        else if (!valid) c[3 + d] = 0.0;
+      c[6] = t;
+      c[7] = 1.0;
+    }
+    for (int d = 0; d < 3; d++) c[d] = acc[3 * k + d];
     k++;
   }
 }
@@ -297,9 +338,36 @@ void FixRotSPHGravity::apply()
   const int ic = atom->find_custom(cache_name.c_str(), flag, cols);
   if (ic < 0) error->all(FLERR, "fix rotsph/gravity: its per-atom cache '{}' has gone", cache_name);
   double **cache = atom->darray[ic];
+  if (extrapolate) {
+    // linear in time from the last evaluation: a held field lags a body that turns, and its
+    // torque spins it up (+0.24 % of L in 7,000 s of a collapse held 2 s at a time); the
+    // extrapolated field follows it to second order
+    const double t = now();
+    for (int i = 0; i < nlocal; i++)
+      if (mask[i] & groupbit) {
+        const double *c = cache[i];
+        const double tau = c[7] == 1.0 ? t - c[6] : 0.0;
+        for (int d = 0; d < 3; d++) f[i][d] += rmass[i] * (c[d] + c[3 + d] * tau);
+      }
+    return;
+  }
   for (int i = 0; i < nlocal; i++)
     if (mask[i] & groupbit)
       for (int d = 0; d < 3; d++) f[i][d] += rmass[i] * cache[i][d];
+}
+
+void FixRotSPHGravity::write_restart(FILE *fp)
+{
+  if (comm->me != 0) return;
+  const double v[1] = {(double) last_count};
+  const int size = sizeof(v);
+  fwrite(&size, sizeof(int), 1, fp);
+  fwrite(v, sizeof(double), 1, fp);
+}
+
+void FixRotSPHGravity::restart(char *buf)
+{
+  last_count = (bigint) ((double *) buf)[0];
 }
 
 // Total gravitational potential energy of the group [J] at the last evaluation (pairs counted

@@ -27,6 +27,8 @@ class FixRotSPHGravity : public Fix {
   double compute_scalar() override;
   double compute_vector(int) override;
   double memory_usage() override;
+  void write_restart(FILE *) override;
+  void restart(char *) override;
 
  protected:
   PyroSPH::GravityTreeOptions opt;
@@ -34,10 +36,14 @@ class FixRotSPHGravity : public Fix {
   bool direct = false;      // method direct: O(N^2) summation
   int every = 1;            // recompute every N steps ...
   double reuse = 0.0;       // ... or when this much simulated time [s] has passed (0 = off)
+  bool extrapolate = false;  // held field: a + (da/dt) (t - t_eval) instead of a
   std::string cache_name;   // per-atom array with the cached accelerations
+  // cache columns: a (3); with extrapolate also da/dt (3), the evaluation time, a valid flag
+  static constexpr int CACHE_X = 8;
 
   PyroSPH::GravityTree tree;
   bigint last_step = -1;
+  bigint last_count = -1;   // group atoms at the last evaluation (a held field is stale when it changes)
   double last_time = 0.0;
   double epot = 0.0;        // total potential energy at the last evaluation [J]
   bigint nevals = 0;
@@ -59,7 +65,7 @@ class FixRotSPHGravity : public Fix {
   int gather_sources(int &nmine);
   void walk(int nmine);
   void sum_results(int nmine, int n);
-  void store_cache();
+  void store_cache(bool same_atoms);
   void apply();
 };
 
