@@ -196,6 +196,12 @@ def main():
         os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
         if a.only_ranks_check:
             print("1 vs 2 ranks:", out.get("ranks_check", f"written {a.out}_ranks_np{comm.size}.npz; run the other rank count"))
+            if "ranks_check" in out and os.path.exists(a.out + ".json"):  # beside the long run's results
+                with open(a.out + ".json") as fh:
+                    prev = json.load(fh)
+                prev["ranks_check"] = out["ranks_check"]
+                with open(a.out + ".json", "w") as fh:
+                    json.dump(family._jsonable(prev), fh, indent=1)
             return
         with open(a.out + ".json", "w") as fh:
             json.dump(family._jsonable(out), fh, indent=1)

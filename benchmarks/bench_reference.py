@@ -4,6 +4,7 @@ docs/performance.md): the default scene (D = 10 km basalt, P = 3 h, the method's
 
     OSPH_IMPACT=BUILD_DIR/build/osph_impact .venv/bin/python benchmarks/bench_reference.py \
         [--particles 10000] [--rounds 3] [--configs 2,1] [--nbody-days 0.25] [--quick]
+    ... bench_reference.py equal-error [--particles 10000] [--configs 2]   # time to solution at equal error
 
 A config c runs OpenSPH on c threads and pyrotsph on c MPI ranks. Each round runs every config,
 the two codes in alternating order (round 1 OpenSPH first, round 2 pyrotsph first, ...). Recorded
@@ -77,10 +78,14 @@ def _osph_rss(cmd, log):
     return None
 
 
-def osph_sph(out, n, threads):
+def osph_sph(out, n, threads, step_factor=1.0):
+    """step_factor: OpenSPH's Courant number 0.2 times it (its preset's divergence criterion,
+    not a key of the tool, stays)."""
     os.makedirs(out, exist_ok=True)
     keys = dict(output_dir=out, threads=threads, target_particles=n, target_period=3.0, impactor_diameter=D_IMP,
                 impact_speed=5000.0, impact_angle=45.0, frag_time=T_SPH, reac_time=1.0, write_ssf=0)
+    if step_factor != 1.0:
+        keys["courant"] = 0.2 * step_factor
     cmd = ["/usr/bin/time", "-f", "maxrss_kb=%M", OSPH] + [f"{k}={v}" for k, v in keys.items()]
     m = _measured(cmd, os.path.join(out, "driver.log"))
     info = json.load(open(os.path.join(out, "run.json")))
@@ -116,9 +121,11 @@ def osph_nbody(out, handoff_npz, days, threads):
 
 # --- pyrotsph -----------------------------------------------------------------------------------
 
-def ours_scene(n, out):
+def ours_scene(n, out, step_factor=1.0):
     """The default experiment (inputs/default.toml) at n particles, its SPH phase T_SPH long,
-    the stabilisation run (into an empty cache of the run's own), no N-body."""
+    the stabilisation run (into an empty cache of the run's own), no N-body. step_factor: every
+    time-step criterion of the SPH phase times it (Courant 0.25, acceleration 0.25; the balanced
+    preset has no value-to-derivative criterion)."""
     import tomllib
 
     with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
@@ -127,6 +134,11 @@ def ours_scene(n, out):
     d["target"]["particles"] = n
     d["impactor"] = {"diameter": D_IMP, "speed": 5000.0, "angle_deg": 45.0}
     d["numerics"]["end_time"] = T_SPH
+    if step_factor != 1.0:
+        from pyrotsph.scene import scene_from_dict
+
+        n0 = scene_from_dict(json.loads(json.dumps(d))).numerics
+        d["numerics"].update(courant=n0.courant * step_factor, accel=n0.accel * step_factor)
     # a cache of this run's own (run_fragmentation reads the target the timed stabilisation made)
     d["stabilization"]["cache_dir"] = os.path.join(out, "cache")
     d["reaccumulation"] = {"enabled": False}
@@ -188,10 +200,10 @@ def _mpi(ranks, *args):
     return ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), *args]
 
 
-def ours_sph(out, n, ranks):
+def ours_sph(out, n, ranks, step_factor=1.0):
     os.makedirs(out, exist_ok=True)
     path, result = os.path.join(out, "scene.json"), os.path.join(out, "result.json")
-    json.dump(ours_scene(n, out), open(path, "w"))
+    json.dump(ours_scene(n, out, step_factor), open(path, "w"))
     m = _measured(_mpi(ranks, "_worker_sph", path, result), os.path.join(out, "run.log"))
     return dict(m, code="pyrotsph", ranks=ranks, **json.load(open(result)))
 
@@ -287,9 +299,59 @@ def table(rows=None):
     return "\n".join(out)
 
 
+# --- time to solution at equal error (issue 23 item 2) -------------------------------------------
+
+EE_FACTORS = (1.0, 0.5, 0.25)  # the time-step criteria times these; 0.25 is each code's own reference
+EE_KEYS = (("mass_above_1vesc", "mass > v_esc"), ("ke_fraction", "KE / KE_imp"), ("damaged_fraction", "damaged mass"),
+           ("median_speed", "median speed"))
+EE_RESULTS = os.path.join(HERE, "results", "reference_equal_error.json")
+
+
+def _handoff_observables(code, out):
+    sys.path.insert(0, os.path.join(HERE, "reference"))
+    import states
+
+    path = os.path.join(out, "sph_handoff.csv") if code == "opensph" else os.path.join(out, "fragmentation.h5")
+    return states.handoff_observables(states.load_state(path), target_radius=5000.0, impact_speed=5000.0)
+
+
+def equal_error(n, c):
+    """Each code at its own default step and at 1/2 and 1/4 of it (c threads / ranks), the
+    hand-off observables of each against that code's 1/4 run, and the SPH wall time."""
+    rows = []
+    for f in EE_FACTORS:
+        for code in ("opensph", "pyrotsph"):
+            out = os.path.join(RUNS, "equal_error", f"{code}_{c}_f{f:g}")
+            shutil.rmtree(out, ignore_errors=True)
+            r = osph_sph(out, n, c, f) if code == "opensph" else ours_sph(out, n, c, f)
+            r.update(step_factor=f, handoff=_handoff_observables(code, out))
+            rows.append(r)
+            print(json.dumps({"code": code, "f": f, "steps": r["sph"]["steps"], "sph_wall": round(r["sph"]["wall_s"], 1),
+                              "rejected": r["rejected"], **{k: round(r["handoff"][k], 5) for k, _ in EE_KEYS}}), flush=True)
+    res = dict(particles_requested=n, cores=c, version=_git_version(), date=time.strftime("%Y-%m-%d %H:%M"), runs=rows)
+    with open(EE_RESULTS, "w") as fh:
+        json.dump(res, fh, indent=1)
+    print(equal_error_table(res))
+
+
+def equal_error_table(res=None):
+    res = res or json.load(open(EE_RESULTS))
+    out = ["| code | step factor | steps | SPH wall [s] | " + " | ".join(f"{lab} (error)" for _, lab in EE_KEYS) +
+           " | load | rejected |", "|---|---|---|---|" + "---|" * len(EE_KEYS) + "---|---|"]
+    for code in ("opensph", "pyrotsph"):
+        rs = sorted((r for r in res["runs"] if r["code"] == code), key=lambda r: -r["step_factor"])
+        ref = [r for r in rs if r["step_factor"] == min(EE_FACTORS)][0]["handoff"]
+        for r in rs:
+            cells = [f"{r['handoff'][k]:.4g} ({abs(r['handoff'][k] / ref[k] - 1) * 100:.1f} %)" if r is not ref else
+                     f"{r['handoff'][k]:.4g} (ref)" for k, _ in EE_KEYS]
+            out.append(f"| {code} | {r['step_factor']:g} | {r['sph']['steps']} | {r['sph']['wall_s']:.1f} | " + " | ".join(cells) +
+                       f" | {r['load'][0]:.2f}-{r['load'][1]:.2f} | {'yes' if r['rejected'] else 'no'} |")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("cmd", nargs="?", default="rounds", choices=["rounds", "table", "_worker_sph", "_worker_nbody"])
+    ap.add_argument("cmd", nargs="?", default="rounds", choices=["rounds", "table", "equal-error", "equal-error-table", "_worker_sph", "_worker_nbody"])
     ap.add_argument("args", nargs="*")
     ap.add_argument("--particles", type=int, default=10000)
     ap.add_argument("--rounds", type=int, default=3)
@@ -304,12 +366,17 @@ def main(argv=None):
     if a.cmd == "table":
         print(table())
         return
+    if a.cmd == "equal-error-table":
+        print(equal_error_table())
+        return
     if not OSPH or not os.access(OSPH, os.X_OK):
         raise SystemExit("bench_reference: OSPH_IMPACT: set it to OpenSPH's osph_impact binary "
                          f"(../shared/tools/opensph/build.sh GIT_DIR BUILD_DIR), got {OSPH!r}")
     if a.quick:
         a.particles, a.rounds, a.nbody_days = 2000, 1, 0.01
     configs = [int(c) for c in a.configs.split(",")]
+    if a.cmd == "equal-error":
+        return equal_error(a.particles, configs[0])
     empty = {"opensph": osph_empty_rss(os.path.join(RUNS, "empty"))}
     for k in range(1, a.rounds + 1):
         rnd = one_round(k, a.particles, configs, a.nbody_days, empty)

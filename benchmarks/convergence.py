@@ -7,6 +7,10 @@ Q/Q*_D = 1) against the particle count, flaw-seed ensembles at each N, and the c
     $PY $C queue [--upto 50000] [--ranks 2]            # every missing row of the plan, cheapest first
     $PY $C table                                       # the tables of docs/convergence.md + figure
 
+CONVERGENCE_CHECKPOINT_EVERY=120 (wall seconds) checkpoints more often than the scene default
+(600 s): a row killed with kill -9 and run again continues from its checkpoints, and keeps the
+cost of the killed attempt (``earlier_attempts``).
+
 Every row is an ordinary pyrotsph run with the scene defaults (only target.particles and
 numerics.seed change), kept in runs/convergence/<case>/ and appended to
 benchmarks/results/convergence/rows.jsonl with: the family (M_LR, M_ej, mu_ej, the LR spin
@@ -62,6 +66,8 @@ def scene_dict(case, n, seed):
     d.setdefault("target", {})["particles"] = int(n)
     d.setdefault("numerics", {})["seed"] = int(seed)
     d["output"] = {"dir": out, "snapshots": 2, "dump": False}
+    if os.environ.get("CONVERGENCE_CHECKPOINT_EVERY"):  # [s] of wall (not in the scene's key)
+        d["output"]["checkpoint_every"] = float(os.environ["CONVERGENCE_CHECKPOINT_EVERY"])
     d["stabilization"] = {**d.get("stabilization", {}), "cache_dir": os.path.join(RUNS, "cache")}
     return d
 
