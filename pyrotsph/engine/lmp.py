@@ -63,8 +63,11 @@ def return_freed_memory() -> bool:
     re-allocate at every run set-up then come from the heap and leave it fragmented. Measured
     on the default scene's stabilisation at 50k particles, 1 rank: the free heap grew from 1.7
     to 88 MB over 9 chunks (RSS 247 -> 366 MB); with the threshold held, RSS 236 -> 264 MB.
-    Once per process, before LAMMPS allocates; False where the C library is not glibc."""
+    Once per process, before LAMMPS allocates; False where the C library is not glibc, or when
+    the environment sets PYROTSPH_MALLOC=default (glibc's own dynamic threshold)."""
     global _malloc_set
+    if _malloc_set is None and os.environ.get("PYROTSPH_MALLOC") == "default":
+        _malloc_set = False
     if _malloc_set is None:
         import ctypes
         import ctypes.util
