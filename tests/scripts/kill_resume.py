@@ -11,6 +11,9 @@
    reproduce: fragmentation <= 3e-13, stabilisation <= 3.4e-9 of each array's largest value.)
 
 Checkpoints every 0.2 s (stabilisation) or 0.1 s (fragmentation) of wall time; the scene is small (400 particles).
+A fast machine can finish the phase before its first checkpoint or before any kill (seen: the
+whole 40 s stabilisation in 0.6 s of wall with the start-up): then the phase's simulated time
+is made 4x longer, and the reference run is run again, up to twice.
 """
 import os
 import random
@@ -34,7 +37,7 @@ diameter = 10e3
 particles = 400
 period_h = 3.0
 [stabilization]
-time = 40.0
+time = {length}
 delta = 0.05
 tolerance = 1e-9
 cache_dir = "cache"
@@ -56,7 +59,7 @@ gap = 1.0
 [stabilization]
 enabled = false
 [numerics]
-end_time = 1.2
+end_time = {length}
 theta = 0.7
 [output]
 dir = "out"
@@ -64,15 +67,16 @@ snapshots = 3
 dump = false
 checkpoint_every = 0.1
 """}[PHASE]
+LENGTH = {"stabilize": 40.0, "fragment": 1.2}[PHASE]  # [s] of simulated time, at first
 CKPT = {"stabilize": "out/stabilization_checkpoint.h5", "fragment": "out/checkpoint.h5"}[PHASE]
 CMD = [os.path.join(BIN, "mpirun"), "-np", "2", os.path.join(BIN, "pyrotsph"), PHASE, "scene.toml",
        "--no-progress"]
 
 
-def start(cwd):
+def start(cwd, length):
     os.makedirs(cwd, exist_ok=True)
     with open(os.path.join(cwd, "scene.toml"), "w") as f:
-        f.write(SCENE)
+        f.write(SCENE.format(length=length))
     log = open(os.path.join(cwd, f"stdout_{time.monotonic_ns()}.txt"), "w")
     # a session of its own: SIGKILL to its process group reaches mpirun and both ranks
     return subprocess.Popen(CMD, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log
@@ -103,54 +107,72 @@ def result(cwd) -> dict:
     return out
 
 
-rng = random.Random(SEED)
-t0 = time.perf_counter()
-p, log = start(os.path.join(TMP, "ref"))
-finish(p, log, "reference run")
-wall_ref = time.perf_counter() - t0
-print(f"seed {SEED}; reference run {wall_ref:.1f} s wall")
-
 import shutil
 
-for attempt in range(5):  # a quiet machine may finish before the kill: shorter delays then
-    kdir = os.path.join(TMP, "kill")
-    shutil.rmtree(kdir, ignore_errors=True)
+
+def kill_once(length, rng):
+    """The reference run, then up to 5 runs killed at a random moment after their first
+    checkpoint: (the killed run's directory, the kill's time and delay), or None if every run
+    finished first (a quiet machine: shorter delays each time)."""
+    shutil.rmtree(os.path.join(TMP, "ref"), ignore_errors=True)
     t0 = time.perf_counter()
-    p, log = start(kdir)
-    while not os.path.exists(os.path.join(kdir, CKPT)):  # the first checkpoint
-        if p.poll() is not None:
-            sys.exit(f"the run ended before its first checkpoint:\n{open(log.name).read()[-3000:]}")
-        time.sleep(0.02)
-    t_ck = time.perf_counter() - t0
-    delay = rng.uniform(0.0, 0.6 / 2**attempt) * max(wall_ref - t_ck, 0.2)
-    time.sleep(delay)
-    alive = p.poll() is None
-    try:
-        os.killpg(p.pid, signal.SIGKILL)
-    except ProcessLookupError:  # it ended between the poll and the kill
-        alive = False
-    p.wait()
-    # killed after the phase's end but before the process exited: nothing left to resume
-    # (stabilisation: the cache written and the checkpoint it supersedes removed, or about to be)
-    if alive and not os.path.exists(os.path.join(kdir, CKPT)):
-        alive = False
-    if alive and PHASE == "stabilize" and os.path.isdir(os.path.join(kdir, "cache")):
-        alive = not any(n.endswith(".h5") for n in os.listdir(os.path.join(kdir, "cache")))
-    if alive and PHASE == "fragment":
-        with h5py.File(os.path.join(kdir, CKPT)) as f:
-            alive = not bool(f.attrs.get("finished", False))
-    log.close()
-    if alive:
+    p, log = start(os.path.join(TMP, "ref"), length)
+    finish(p, log, "reference run")
+    wall_ref = time.perf_counter() - t0
+    print(f"seed {SEED}; phase length {length:g} s; reference run {wall_ref:.1f} s wall")
+    for attempt in range(5):
+        kdir = os.path.join(TMP, "kill")
+        shutil.rmtree(kdir, ignore_errors=True)
+        t0 = time.perf_counter()
+        p, log = start(kdir, length)
+        while not os.path.exists(os.path.join(kdir, CKPT)):  # the first checkpoint
+            if p.poll() is not None:
+                break
+            time.sleep(0.02)
+        else:
+            t_ck = time.perf_counter() - t0
+            delay = rng.uniform(0.0, 0.6 / 2**attempt) * max(wall_ref - t_ck, 0.2)
+            time.sleep(delay)
+            alive = p.poll() is None
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:  # it ended between the poll and the kill
+                alive = False
+            p.wait()
+            # killed after the phase's end but before the process exited: nothing left to resume
+            # (stabilisation: the cache written and the checkpoint it supersedes removed, or about to be)
+            if alive and not os.path.exists(os.path.join(kdir, CKPT)):
+                alive = False
+            if alive and PHASE == "stabilize" and os.path.isdir(os.path.join(kdir, "cache")):
+                alive = not any(n.endswith(".h5") for n in os.listdir(os.path.join(kdir, "cache")))
+            if alive and PHASE == "fragment":
+                with h5py.File(os.path.join(kdir, CKPT)) as f:
+                    alive = not bool(f.attrs.get("finished", False))
+            log.close()
+            if alive:
+                return kdir, t_ck, delay
+            print(f"attempt {attempt}: the run finished before the kill ({delay:.2f} s after its first checkpoint)")
+            continue
+        finish(p, log, "killed run")
+        print(f"attempt {attempt}: the run ended before its first checkpoint")
+        return None
+    return None
+
+
+rng = random.Random(SEED)
+for length in (LENGTH, 4 * LENGTH, 16 * LENGTH):
+    killed = kill_once(length, rng)
+    if killed:
         break
-    print(f"attempt {attempt}: the run finished before the kill ({delay:.2f} s after its first checkpoint)")
 else:
-    sys.exit("every run finished before its kill: lengthen the phase")
+    sys.exit("every run finished before its kill, at 16x the phase's length: lengthen the phase")
+kdir, t_ck, delay = killed
 with h5py.File(os.path.join(kdir, CKPT)) as f:
     t_resume = float(f.attrs["time"])
 print(f"killed {t_ck + delay:.1f} s after the start ({delay:.1f} s after the first checkpoint); "
       f"last checkpoint at t = {t_resume:.4g} s of simulated time")
 
-p, log = start(kdir)
+p, log = start(kdir, length)
 text = finish(p, log, "rerun")
 assert "resuming from the checkpoint" in text, text[-2000:]
 
