@@ -64,6 +64,9 @@ def scene_dict(case, n, seed):
         raise SystemExit(f"convergence: case: expected default or qstar, got {case!r}")
     d["name"] = case_name(case, n, seed)
     d.setdefault("target", {})["particles"] = int(n)
+    # the study's rows were measured on hcp, the default lattice until 2026-12-24: kept, so that
+    # `queue` adds rows of the same scenes (rows on fcc would be a study of their own)
+    d["target"]["lattice"] = "hcp"
     d.setdefault("numerics", {})["seed"] = int(seed)
     d["output"] = {"dir": out, "snapshots": 2, "dump": False}
     if os.environ.get("CONVERGENCE_CHECKPOINT_EVERY"):  # [s] of wall (not in the scene's key)

@@ -130,9 +130,10 @@ class Target:
     spin_fraction: float | None = None  # alternatively: omega / omega_crit
     spin_axis: tuple = (0.0, 0.0, 1.0)
     frame: str = "inertial"  # or "corotating"
-    # the lattice the sphere is cut from (particles.sphere; the impactor's too): "hcp", or "fcc"
-    # (mirror-symmetric: the +phi and -phi impacts see mirror images; docs/convergence.md) or "cubic"
-    lattice: str = "hcp"
+    # the lattice the sphere is cut from (particles.sphere; the impactor's too): "fcc" (the
+    # default: mirror-symmetric, so the +phi and -phi impacts see mirror images; docs/convergence.md,
+    # "Lattice handedness"), "hcp" (the default before: its twins differ by 6-21 %) or "cubic"
+    lattice: str = "fcc"
 
     def validate(self, path="target"):
         self.diameter = _num(f"{path}.diameter", self.diameter, 0, 1e7, lo_open=True)  # <= 10,000 km
@@ -498,6 +499,7 @@ _SECTIONS = {"material": Material, "target": Target, "impactor": Impactor,
 _DEFAULT_DICTS = {k: dataclasses.asdict(c()) for k, c in _SECTIONS.items()}
 _DEFAULT_DICTS["numerics"].update({"courant": 0.25, "cd": 0.2, "theta": 0.5, "gravity_order": 3,
                                    "gravity_reuse": 0.0, "scheme": "pc", "energy": "standard"})
+_DEFAULT_DICTS["target"]["lattice"] = "hcp"  # the default lattice before fcc (issue 22), likewise
 
 
 #: named sets of scene values, section -> field -> value. A scene selects one with
@@ -510,8 +512,10 @@ PRESETS = {
     # + divergence criterion 0.005 (its impact presets use neither the value-to-derivative nor the
     # acceleration criterion: TIMESTEPPING_CRITERION = COURANT | DIVERGENCE),
     # identity fallback of the correction tensor, damage growth with the h at flaw assignment,
-    # shear only within intact bodies, f_v = 4, hand-off at 10 s, impactor >= 100 particles
+    # shear only within intact bodies, f_v = 4, hand-off at 10 s, impactor >= 100 particles, and
+    # its HexagonalPacking, which is our hcp (the same stacking, the same handedness)
     "reference": {
+        "target": {"lattice": "hcp"},
         "numerics": {"scheme": "pc", "energy": "standard", "theta": 0.5, "evolve_h": False, "hooke_rotation": False,
                      "gravity_reuse": 5.0, "courant": 0.2,
                      "courant_divergence": 0.005, "cd": 0.0, "accel": 0.0, "correction_fallback": "identity",

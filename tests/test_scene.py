@@ -205,14 +205,25 @@ def test_a_scene_written_from_the_docs_gets_the_default_experiments_numerics():
 
 def test_the_new_defaults_keep_the_keys_of_existing_scenes_and_the_reference_preset():
     """Keys (caches, finished runs, campaign cases) of scenes that set their numerics are those
-    of before the defaults changed (hashes of the old code); the reference preset keeps the
-    method's predictor-corrector, standard energy and theta 0.5."""
-    assert load_scene(os.path.join(REPO, "inputs", "default.toml")).key() == "1d7c6524ed3b1754d395"
+    of before the defaults changed (hashes of the old code), and so are those of scenes on the
+    lattice of before (hcp, the default until fcc); a scene that leaves a changed default unset
+    is another scene and gets another key. The reference preset keeps the method's
+    predictor-corrector, standard energy and theta 0.5."""
+    import tomllib
+
+    with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
+        default = tomllib.load(f)
+    assert scene_from_dict(default).key() != "1d7c6524ed3b1754d395"  # now on fcc
+    default["target"]["lattice"] = "hcp"
+    assert scene_from_dict(default).key() == "1d7c6524ed3b1754d395"
+    hcp = {"lattice": "hcp"}
     old = {"scheme": "pc", "energy": "standard", "cd": 0.2, "theta": 0.5, "gravity_reuse": 0.0}
-    assert scene_from_dict({"numerics": old}).key() == "73a2227b91187b82e2c6"  # the old scene_from_dict({})
-    assert scene_from_dict({}).key() != "73a2227b91187b82e2c6"  # its numerics changed: so does its key
-    ref = scene_from_dict({"numerics": {"preset": "reference"}})
+    assert scene_from_dict({"numerics": old, "target": hcp}).key() == "73a2227b91187b82e2c6"  # the old scene_from_dict({})
+    assert scene_from_dict({"target": hcp}).key() != "73a2227b91187b82e2c6"  # its numerics changed: so does its key
+    assert scene_from_dict({"numerics": old}).key() != "73a2227b91187b82e2c6"  # and its lattice
+    ref = scene_from_dict({"numerics": {"preset": "reference"}})  # on hcp, as OpenSPH's packing
     assert ref.key() == "4c1c38e22995093431c3"
     assert (ref.numerics.scheme, ref.numerics.energy, ref.numerics.theta) == ("pc", "standard", 0.5)
+    assert ref.target.lattice == "hcp"
     with pytest.raises(SceneError, match='numerics.scheme: .*set energy = "standard"'):
         scene_from_dict({"numerics": {"scheme": "pc"}})

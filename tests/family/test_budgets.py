@@ -96,7 +96,10 @@ CONS_BOUND = 1e-6  # momentum and angular momentum, of sum m|v| and sum m|x x v|
 
 
 def _impact(tmp, strength):
-    sc = scene_from_dict({"name": "budget", "target": {"diameter": 10e3, "particles": 1500, "period_h": 3.0},
+    # hcp (the lattice of before): on it ejecta leave 1.2 R by 0.7 s in several rows; the budget is
+    # what is tested, not the lattice
+    sc = scene_from_dict({"name": "budget", "target": {"diameter": 10e3, "particles": 1500, "period_h": 3.0,
+                                                       "lattice": "hcp"},
                           "impactor": {"q_ratio": 0.3, "speed": 5000.0, "angle_deg": 45.0, "gap": 0.5},
                           "stabilization": {"enabled": False},
                           "numerics": {"end_time": 0.7, "energy": "compatible", "scheme": "leapfrog",

@@ -31,11 +31,12 @@ MATERIAL_ALT = {"rho0": 2500.0, "till_A": 2.0e10, "till_B": 2.0e10, "till_a": 0.
                 "shear": 2.0e10, "yield": 2.0e9, "u_melt": 3.0e6, "weibull_k": 1e35, "weibull_m": 8.0,
                 "cg_frac": 0.3, "cs_floor": 0.4}
 # fields whose generic change (see `alternatives`) is not valid or not possible
-SPECIAL = {("target", "period_h"): [{"period_h": 2.5}, {"period_h": None, "spin_fraction": 0.5}],
+SPECIAL = {("target", "particles"): [{"particles": 70}],  # fcc holds whole shells: 61 makes the same 55 as 60
+           ("target", "period_h"): [{"period_h": 2.5}, {"period_h": None, "spin_fraction": 0.5}],
            ("target", "spin_fraction"): [{"period_h": None, "spin_fraction": 0.5}],
            ("target", "spin_axis"): [{"spin_axis": [0.0, 0.2, 1.0]}],
            ("target", "frame"): [{"frame": "corotating"}],
-           ("target", "lattice"): [{"lattice": "fcc"}, {"lattice": "cubic"}],
+           ("target", "lattice"): [{"lattice": "hcp"}, {"lattice": "cubic"}],
            ("impactor", "diameter"): [{"diameter": 1200.0}],
            ("impactor", "q_ratio"): [{"diameter": None, "q_ratio": 0.3}],
            ("numerics", "preset"): [{"preset": "reference"}],

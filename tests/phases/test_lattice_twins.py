@@ -44,5 +44,5 @@ def test_still_twins_spin_changes_are_mirror_images(tmp_path, lattice):
     assert wp > 5e-5 and wm < -5e-5  # prograde spins up, retrograde the other way (6.4e-5 rad/s)
     if lattice == "fcc":
         assert asym < FCC_MAX
-    else:  # the negative control: the default lattice's handedness is above the noise
+    else:  # the negative control: hcp's handedness (the default before fcc) is above the noise
         assert asym > HCP_MIN

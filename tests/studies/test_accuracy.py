@@ -107,6 +107,9 @@ def test_harness_on_a_tiny_scene(tmp_path, capsys):
     from pyrotsph.studies.campaign import _toml_value
 
     d = tiny(tmp_path)
+    # hcp, the lattice this was measured on: on fcc the hand-off energy error at these sizes is
+    # not monotone (measured 0.037 at N/2, 0.0089 at N/4); the harness is what is tested here
+    d["target"] = {**d["target"], "lattice": "hcp"}
     base.write_text(f'name = "tiny"\n' + "".join(
         f"[{sec}]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in tab.items())
         for sec, tab in d.items() if isinstance(tab, dict)))
