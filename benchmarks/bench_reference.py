@@ -5,6 +5,10 @@ docs/performance.md): the default scene (D = 10 km basalt, P = 3 h, the method's
     OSPH_IMPACT=BUILD_DIR/build/osph_impact .venv/bin/python benchmarks/bench_reference.py \
         [--particles 10000] [--rounds 3] [--configs 2,1] [--nbody-days 0.25] [--quick]
     ... bench_reference.py equal-error [--particles 10000] [--configs 2]   # time to solution at equal error
+        [--ours-variant cd=0.2 --ours-variant cd=0.2,cd_stress=reduced] [--only-variants]
+
+An --ours-variant runs pyrotsph once more at its default step with those numerics changed
+(KEY=VALUE of the scene's [numerics]), compared with the same 1/4-step reference.
 
 A config c runs OpenSPH on c threads and pyrotsph on c MPI ranks. Each round runs every config,
 the two codes in alternating order (round 1 OpenSPH first, round 2 pyrotsph first, ...). Recorded
@@ -121,11 +125,11 @@ def osph_nbody(out, handoff_npz, days, threads):
 
 # --- pyrotsph -----------------------------------------------------------------------------------
 
-def ours_scene(n, out, step_factor=1.0):
+def ours_scene(n, out, step_factor=1.0, numerics=None):
     """The default experiment (inputs/default.toml) at n particles, its SPH phase T_SPH long,
     the stabilisation run (into an empty cache of the run's own), no N-body. step_factor: every
     time-step criterion of the SPH phase times it (Courant 0.25, acceleration 0.25; the balanced
-    preset has no value-to-derivative criterion)."""
+    preset has no value-to-derivative criterion). numerics: scene [numerics] values to set."""
     import tomllib
 
     with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
@@ -139,6 +143,7 @@ def ours_scene(n, out, step_factor=1.0):
 
         n0 = scene_from_dict(json.loads(json.dumps(d))).numerics
         d["numerics"].update(courant=n0.courant * step_factor, accel=n0.accel * step_factor)
+    d["numerics"].update(numerics or {})
     # a cache of this run's own (run_fragmentation reads the target the timed stabilisation made)
     d["stabilization"]["cache_dir"] = os.path.join(out, "cache")
     d["reaccumulation"] = {"enabled": False}
@@ -200,10 +205,10 @@ def _mpi(ranks, *args):
     return ([mpirun, "-np", str(ranks)] if ranks > 1 else []) + [PY, os.path.abspath(__file__), *args]
 
 
-def ours_sph(out, n, ranks, step_factor=1.0):
+def ours_sph(out, n, ranks, step_factor=1.0, numerics=None):
     os.makedirs(out, exist_ok=True)
     path, result = os.path.join(out, "scene.json"), os.path.join(out, "result.json")
-    json.dump(ours_scene(n, out, step_factor), open(path, "w"))
+    json.dump(ours_scene(n, out, step_factor, numerics), open(path, "w"))
     m = _measured(_mpi(ranks, "_worker_sph", path, result), os.path.join(out, "run.log"))
     return dict(m, code="pyrotsph", ranks=ranks, **json.load(open(result)))
 
@@ -315,20 +320,54 @@ def _handoff_observables(code, out):
     return states.handoff_observables(states.load_state(path), target_radius=5000.0, impact_speed=5000.0)
 
 
-def equal_error(n, c):
+def _variant(text):
+    """--ours-variant KEY=VALUE[,KEY=VALUE...] -> {key: float}, keys of the scene's [numerics]."""
+    import dataclasses
+
+    from pyrotsph.scene import Numerics
+
+    kinds = {f.name: type(f.default) for f in dataclasses.fields(Numerics)}
+    out = {}
+    for item in text.split(","):
+        k, eq, v = item.partition("=")
+        k = k.strip()
+        try:
+            if not eq or k not in kinds:
+                raise ValueError
+            out[k] = v.strip() if kinds[k] is str else float(v)
+        except ValueError:
+            raise SystemExit(f"bench_reference: --ours-variant: expected KEY=VALUE of [numerics], got {item!r}") from None
+    return out
+
+
+def equal_error(n, c, variants=(), only_variants=False):
     """Each code at its own default step and at 1/2 and 1/4 of it (c threads / ranks), the
-    hand-off observables of each against that code's 1/4 run, and the SPH wall time."""
+    hand-off observables of each against that code's 1/4 run, and the SPH wall time; then
+    pyrotsph at its default step with each variant's numerics. only_variants: run only those and
+    add them to the results already there (their references are that file's runs)."""
     rows = []
-    for f in EE_FACTORS:
-        for code in ("opensph", "pyrotsph"):
-            out = os.path.join(RUNS, "equal_error", f"{code}_{c}_f{f:g}")
-            shutil.rmtree(out, ignore_errors=True)
-            r = osph_sph(out, n, c, f) if code == "opensph" else ours_sph(out, n, c, f)
-            r.update(step_factor=f, handoff=_handoff_observables(code, out))
-            rows.append(r)
-            print(json.dumps({"code": code, "f": f, "steps": r["sph"]["steps"], "sph_wall": round(r["sph"]["wall_s"], 1),
-                              "rejected": r["rejected"], **{k: round(r["handoff"][k], 5) for k, _ in EE_KEYS}}), flush=True)
-    res = dict(particles_requested=n, cores=c, version=_git_version(), date=time.strftime("%Y-%m-%d %H:%M"), runs=rows)
+    runs = [] if only_variants else [(f, code, None) for f in EE_FACTORS for code in ("opensph", "pyrotsph")]
+    runs += [(1.0, "pyrotsph", v) for v in variants]
+    for f, code, numerics in runs:
+        tag = "_" + "_".join(f"{k}{v:g}" if isinstance(v, float) else f"{k}{v}" for k, v in numerics.items()) if numerics else ""
+        out = os.path.join(RUNS, "equal_error", f"{code}_{c}_f{f:g}{tag}")
+        shutil.rmtree(out, ignore_errors=True)
+        r = osph_sph(out, n, c, f) if code == "opensph" else ours_sph(out, n, c, f, numerics)
+        r.update(step_factor=f, numerics=numerics, handoff=_handoff_observables(code, out))
+        rows.append(r)
+        print(json.dumps({"code": code, "f": f, "numerics": numerics, "steps": r["sph"]["steps"],
+                          "sph_wall": round(r["sph"]["wall_s"], 1), "rejected": r["rejected"],
+                          **{k: round(r["handoff"][k], 5) for k, _ in EE_KEYS}}), flush=True)
+    if only_variants:
+        res = json.load(open(EE_RESULTS))
+        if (res["particles_requested"], res["cores"]) != (n, c):
+            raise SystemExit(f"bench_reference: --only-variants: {EE_RESULTS} holds {res['particles_requested']} particles "
+                             f"on {res['cores']} cores, not {n} on {c}")
+        for r in rows:
+            r.update(version=_git_version(), date=time.strftime("%Y-%m-%d %H:%M"))
+        res["runs"] += rows
+    else:
+        res = dict(particles_requested=n, cores=c, version=_git_version(), date=time.strftime("%Y-%m-%d %H:%M"), runs=rows)
     with open(EE_RESULTS, "w") as fh:
         json.dump(res, fh, indent=1)
     print(equal_error_table(res))
@@ -339,12 +378,13 @@ def equal_error_table(res=None):
     out = ["| code | step factor | steps | SPH wall [s] | " + " | ".join(f"{lab} (error)" for _, lab in EE_KEYS) +
            " | load | rejected |", "|---|---|---|---|" + "---|" * len(EE_KEYS) + "---|---|"]
     for code in ("opensph", "pyrotsph"):
-        rs = sorted((r for r in res["runs"] if r["code"] == code), key=lambda r: -r["step_factor"])
-        ref = [r for r in rs if r["step_factor"] == min(EE_FACTORS)][0]["handoff"]
+        rs = sorted((r for r in res["runs"] if r["code"] == code), key=lambda r: (bool(r.get("numerics")), -r["step_factor"]))
+        ref = [r for r in rs if r["step_factor"] == min(EE_FACTORS) and not r.get("numerics")][0]["handoff"]
         for r in rs:
-            cells = [f"{r['handoff'][k]:.4g} ({abs(r['handoff'][k] / ref[k] - 1) * 100:.1f} %)" if r is not ref else
+            cells = [f"{r['handoff'][k]:.4g} ({abs(r['handoff'][k] / ref[k] - 1) * 100:.1f} %)" if r["handoff"] is not ref else
                      f"{r['handoff'][k]:.4g} (ref)" for k, _ in EE_KEYS]
-            out.append(f"| {code} | {r['step_factor']:g} | {r['sph']['steps']} | {r['sph']['wall_s']:.1f} | " + " | ".join(cells) +
+            var = " (" + ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in r["numerics"].items()) + ")" if r.get("numerics") else ""
+            out.append(f"| {code} | {r['step_factor']:g}{var} | {r['sph']['steps']} | {r['sph']['wall_s']:.1f} | " + " | ".join(cells) +
                        f" | {r['load'][0]:.2f}-{r['load'][1]:.2f} | {'yes' if r['rejected'] else 'no'} |")
     return "\n".join(out)
 
@@ -358,6 +398,8 @@ def main(argv=None):
     ap.add_argument("--configs", default="2,1")
     ap.add_argument("--nbody-days", type=float, default=0.25)
     ap.add_argument("--quick", action="store_true", help="2,000 particles, 1 round, 0.01 day (a check of the script)")
+    ap.add_argument("--ours-variant", action="append", default=[], help="equal-error: KEY=VALUE[,...] of pyrotsph's [numerics]")
+    ap.add_argument("--only-variants", action="store_true", help="equal-error: run only the variants, added to the results there")
     a = ap.parse_args(argv)
     if a.cmd == "_worker_sph":
         return _worker_sph(*a.args)
@@ -369,6 +411,7 @@ def main(argv=None):
     if a.cmd == "equal-error-table":
         print(equal_error_table())
         return
+    variants = [_variant(v) for v in a.ours_variant]
     if not OSPH or not os.access(OSPH, os.X_OK):
         raise SystemExit("bench_reference: OSPH_IMPACT: set it to OpenSPH's osph_impact binary "
                          f"(../shared/tools/opensph/build.sh GIT_DIR BUILD_DIR), got {OSPH!r}")
@@ -376,7 +419,7 @@ def main(argv=None):
         a.particles, a.rounds, a.nbody_days = 2000, 1, 0.01
     configs = [int(c) for c in a.configs.split(",")]
     if a.cmd == "equal-error":
-        return equal_error(a.particles, configs[0])
+        return equal_error(a.particles, configs[0], variants, a.only_variants)
     empty = {"opensph": osph_empty_rss(os.path.join(RUNS, "empty"))}
     for k in range(1, a.rounds + 1):
         rnd = one_round(k, a.particles, configs, a.nbody_days, empty)

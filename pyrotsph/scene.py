@@ -232,6 +232,10 @@ class Numerics:
     courant: float = DEFAULT_NUMERICS["courant"]
     cd: float = DEFAULT_NUMERICS["cd"]  # value-to-derivative criterion (0 = off)
     cd_target_only: bool = True
+    # the stress's value-to-derivative criterion on "full" dS/dt (OpenSPH's) or on the
+    # damage-reduced (1 - D) dS/dt ("reduced"): the stress a nearly broken particle can hold is
+    # capped at (1 - D) Y (docs/performance.md, "Time to solution at equal error")
+    cd_stress: str = "full"
     # value-to-derivative scales s_q (OpenSPH's impact preset: energy 10 J/kg, deviatoric stress
     # 4e6 Pa, damage 0.25 on D^(1/3), density 100 kg/m3)
     scale_rho: float = 100.0
@@ -285,6 +289,7 @@ class Numerics:
         self.av_alpha = _num(f"{path}.av_alpha", self.av_alpha, 0, 10)
         self.av_beta = _num(f"{path}.av_beta", self.av_beta, 0, 20)
         self.astress = _num(f"{path}.astress", self.astress, 0, 1)
+        _choice(f"{path}.cd_stress", self.cd_stress, ("full", "reduced"))
         for k in ("cd_target_only", "balsara", "correction", "strength", "fracture", "gravity"):
             _bool(f"{path}.{k}", getattr(self, k))
         if self.balsara and self.av_alpha == 0 and self.av_beta == 0:

@@ -107,6 +107,8 @@ def integrate(scene: Scene, *, target_only_group: bool) -> str:
          "scale S", num(n.scale_S, "numerics.scale_S"), "scale D", num(n.scale_D, "numerics.scale_D")]
     if target_only_group and n.cd_target_only:
         w += ["cd_group", "target"]
+    if n.cd_stress != "full":
+        w += ["cd_stress", word(n.cd_stress, "numerics.cd_stress")]
     if n.courant_divergence > 0:
         w += ["divergence", num(n.courant_divergence, "numerics.courant_divergence")]
     w += ["accel", num(n.accel, "numerics.accel")] if n.accel > 0 else ["accel", "off"]

@@ -50,6 +50,8 @@ def _cache_path(scene: Scene) -> str:
                                                       "gravity", "theta", "gravity_order", "gravity_reuse",
                                                       "correction_fallback", "courant_divergence", "accel", "evolve_h",
                                                       "hooke_rotation", "shear_pairs", "damage_h")}}
+    if d["numerics"]["cd_stress"] != "full":  # added later: the default keeps the old keys
+        sub["numerics"]["cd_stress"] = d["numerics"]["cd_stress"]
     import hashlib
 
     key = hashlib.sha256(json.dumps(sub, sort_keys=True).encode()).hexdigest()[:24]

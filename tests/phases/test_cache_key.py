@@ -44,6 +44,7 @@ SPECIAL = {("target", "particles"): [{"particles": 70}],  # fcc holds whole shel
            ("numerics", "energy"): [{"energy": "standard", "scheme": "pc"}],
            ("numerics", "shear_pairs"): [{"shear_pairs": "all"}],
            ("numerics", "damage_h"): [{"damage_h": "current"}],
+           ("numerics", "cd_stress"): [{"cd_stress": "reduced"}],
            ("numerics", "correction_fallback"): [{"correction_fallback": "identity"}],
            ("reaccumulation", "contacts"): [{"contacts": "granular"}],
            ("reaccumulation", "end_time"): [{"end_time": 3600.0}],

@@ -206,3 +206,35 @@ def test_von_mises_yield_and_melting():
                 np.testing.assert_allclose(S1[k] * vm(S[k]) / y, S[k], rtol=1e-12, atol=1e-6 * Y0)
             else:
                 assert np.all(S1[k] == 0.0)
+
+
+@pytest.mark.parametrize("damage", [0.0, 0.5, 0.9])
+def test_reduced_stress_criterion_is_the_full_one_over_one_minus_d(lmp, tmp_path, damage):
+    """cd_stress reduced: the stress's value-to-derivative step on (1 - D) dS/dt. A basalt cube
+    at S = 0 in uniform shear v_x = rate y with damage D everywhere (no fracture, so D stays):
+    dS/dt = 2 mu rate wherever the SPH gradient sees the shear, the full criterion gives
+    cd s_S / |dS/dt| and the reduced one exactly 1 / (1 - D) times it (the same particle limits
+    both); the other quantities' scales are set out of reach."""
+    dx, rate = 1.0, 1e-3
+    x = cubic_lattice([0, 0, 0], [8.0] * 3, dx)
+    x -= x.mean(axis=0)
+    v = np.zeros_like(x)
+    v[:, 0] = rate * x[:, 1]
+    out = {}
+    for mode in ("full", "reduced"):
+        inst = lmp if mode == "full" else pyrotsph.new_lammps()
+        p = Particles(x=x, m=2700.0 * dx**3, h=1.3 * dx, rho=2700.0, v=v, D=damage)
+        setup_sph(inst, p, [-10] * 3, [10] * 3, datafile=str(tmp_path / f"{mode}.data"))
+        # the same fix ID and style again: LAMMPS replaces it (several "scale" keywords)
+        inst.command("fix integrate all rotsph/integrate cd 0.2 scale rho 1e12 scale e 1e15 scale D 1e6 "
+                     f"accel off cd_stress {mode}")
+        inst.command("run 0")
+        out[mode] = [inst.extract_fix("integrate", 0, 1, k) for k in (2, 6, 7)]  # deriv dt, atom, quantity
+        if inst is not lmp:
+            inst.close()
+    (d_full, a_full, q_full), (d_red, a_red, q_red) = out["full"], out["reduced"]
+    print(f"\nD = {damage}: full {d_full:.6e} s, reduced {d_red:.6e} s (atom {a_full:g})")
+    assert q_full == q_red == 4 and a_full == a_red  # the stress limits, at the same particle
+    # Hooke: dS_xy/dt = mu rate (basalt mu = 2.27e10 Pa), |dS| = sqrt(2) mu rate; s_S = 1e5 Pa (the fix's default)
+    assert d_full == pytest.approx(0.2 * 1e5 / (math.sqrt(2) * 2.27e10 * rate), rel=1e-9)
+    assert d_red == pytest.approx(d_full / (1.0 - damage), rel=1e-12)

@@ -76,6 +76,12 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
       if (g < 0) error->all(FLERR, "fix rotsph/integrate: cd_group '{}' is not a defined group", arg[i]);
       cd_groupbit = group->bitmask[g];
       cd_group_set = true;
+    } else if (k == "cd_stress") {
+      if (i + 1 >= narg) error->all(FLERR, "fix rotsph/integrate: keyword 'cd_stress' is missing its value");
+      const std::string v = arg[++i];
+      if (v == "full") cd_stress_reduced = false;
+      else if (v == "reduced") cd_stress_reduced = true;
+      else error->all(FLERR, "fix rotsph/integrate: unknown cd_stress '{}' (full, reduced)", v);
     } else if (k == "scale") {
       if (i + 2 >= narg) error->all(FLERR, "fix rotsph/integrate: 'scale' needs a quantity (rho, e, S, D) and a value");
       const std::string q = arg[++i];
@@ -368,7 +374,8 @@ void FixRotSPHIntegrate::local_limits(double *loc, tagint &lim_tag, int &lim_q)
           n2 += w * st.S[i][k] * st.S[i][k];
           d2 += w * st.dS[i][k] * st.dS[i][k];
         }
-        crit(std::sqrt(n2), std::sqrt(d2), s_S, 4);
+        const double w = cd_stress_reduced ? 1.0 - std::fmin(std::fmax(st.D[i], 0.0), 1.0) : 1.0;
+        if (w > 0.0) crit(std::sqrt(n2), w * std::sqrt(d2), s_S, 4);
       }
     }
   }

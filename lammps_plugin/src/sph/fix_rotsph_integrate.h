@@ -37,6 +37,10 @@ class FixRotSPHIntegrate : public Fix {
   double s_rho = 100.0, s_e = 1.0, s_S = 1.0e5, s_D = 0.03;    // value-to-derivative scales
   int cd_groupbit = 0;
   bool cd_group_set = false;
+  // the stress's value-to-derivative criterion on the damage-reduced rate (1 - D) dS/dt: the
+  // force sees S capped at (1 - D) Y, so a nearly broken particle's Hooke rate, undone by the
+  // cap every step, does not set the step (keyword cd_stress reduced; default full)
+  bool cd_stress_reduced = false;
   class PairRotSPHSolid *pair = nullptr;
   PyroSPH::StateView st;
   // last step's criteria (for output)
