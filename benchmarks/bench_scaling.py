@@ -7,7 +7,9 @@ with P = 3 h) and impactor, the default numerics, a few steps of the impact's st
 Per case: wall time of the steps (after a set-up run), cost per particle-step, the per-rank
 memory LAMMPS reports and the peak RSS per rank over the empty start-up, and the gravity fix's
 gather + tree build and walk times of its last evaluation (slowest rank). The 1M case runs
---steps-large steps. Results: benchmarks/results/scaling.json (appended).
+--steps-large steps. Results: benchmarks/results/scaling.json (appended). A rank count above the
+machine's cores is a simulated one (`oversubscribed` in its row): its memory and the gather's
+bytes count, its times do not.
 """
 from __future__ import annotations
 
@@ -100,8 +102,10 @@ def main(argv=None):
                 rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
             if rc != 0:
                 raise SystemExit(f"bench_scaling: n={n} ranks={r} failed ({rc}), see {out}/run.log")
+            # more ranks than cores: a simulated rank count, for memory and traffic only (its
+            # times are not timings)
             row = dict(json.load(open(res)), load=[load0, os.getloadavg()[0]],
-                       started=time.strftime("%Y-%m-%d %H:%M:%S"))
+                       started=time.strftime("%Y-%m-%d %H:%M:%S"), oversubscribed=r > (os.cpu_count() or 1))
             rows.append(row)
             print(json.dumps({k: row[k] for k in ("N", "ranks", "steps", "s_per_particle_step", "load")}), flush=True)
             os.makedirs(os.path.dirname(RESULTS), exist_ok=True)

@@ -41,6 +41,10 @@ PLAN = {"default": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: 
                     50000: [1234, 1235], 100000: [1234], 200000: [1234]},
         "qstar": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: [1234, 1235, 1236],
                   50000: [1234, 1235], 100000: [1234]}}
+# the same scenes on fcc, the default lattice since 2026-12-24 (the rows above are on hcp)
+PLAN["default_fcc"] = {n: s for n, s in PLAN["default"].items() if n <= 20000}
+PLAN["qstar_fcc"] = {n: s for n, s in PLAN["qstar"].items() if n <= 20000}
+CASES = ("default", "default_fcc", "qstar", "qstar_fcc")
 
 
 def case_name(case, n, seed):
@@ -49,14 +53,16 @@ def case_name(case, n, seed):
 
 def scene_dict(case, n, seed):
     """The scene of one row: the default experiment (inputs/default.toml) or the Q*_D case,
-    with target.particles = n and numerics.seed = seed; everything else the defaults."""
+    with target.particles = n and numerics.seed = seed; everything else the defaults. The cases
+    without _fcc are on hcp (the study's first rows, measured before fcc became the default)."""
     import tomllib
 
     out = os.path.join(RUNS, case_name(case, n, seed))
-    if case == "default":
+    base, _, lattice = case.partition("_")
+    if base == "default":
         with open(os.path.join(REPO, "inputs", "default.toml"), "rb") as f:
             d = tomllib.load(f)
-    elif case == "qstar":
+    elif base == "qstar":
         d = {"target": {"diameter": 10e3, "period_h": 0.0},
              "impactor": {"q_ratio": 1.0, "speed": 5000.0, "angle_deg": 0.0},
              "numerics": {"end_time": 10.0}}
@@ -64,9 +70,7 @@ def scene_dict(case, n, seed):
         raise SystemExit(f"convergence: case: expected default or qstar, got {case!r}")
     d["name"] = case_name(case, n, seed)
     d.setdefault("target", {})["particles"] = int(n)
-    # the study's rows were measured on hcp, the default lattice until 2026-12-24: kept, so that
-    # `queue` adds rows of the same scenes (rows on fcc would be a study of their own)
-    d["target"]["lattice"] = "hcp"
+    d["target"]["lattice"] = lattice or "hcp"
     d.setdefault("numerics", {})["seed"] = int(seed)
     d["output"] = {"dir": out, "snapshots": 2, "dump": False}
     if os.environ.get("CONVERGENCE_CHECKPOINT_EVERY"):  # [s] of wall (not in the scene's key)
@@ -190,7 +194,7 @@ def run_row(case, n, seed, ranks):
 
     with h5py.File(os.path.join(main, "fragmentation.h5"), "r") as f:
         row["N_particles"] = int(np.count_nonzero(f["snapshots/0000/type"][()] == 1))
-    if case == "default":
+    if case.startswith("default"):
         row["still"] = _observables(os.path.join(main, "stationary"), 10e3, d["impactor"]["speed"])
     os.makedirs(os.path.dirname(ROWS), exist_ok=True)
     with open(ROWS, "a") as f:
@@ -303,7 +307,7 @@ def needed_table(rows) -> list[str]:
              "| case | observable | reference (N) | error of one run at each N | " +
              " | ".join(f"N for {int(t * 100)} %" for t in NEEDED_TOL) + " |",
              "|---|---|---|---|" + "---|" * len(NEEDED_TOL)]
-    for case, body in (("default", "main"), ("default", "still"), ("qstar", "main")):
+    for case, body in [(c, b) for c in CASES for b in (("main", "still") if c.startswith("default") else ("main",))]:
         rs = [r for r in rows if r["scene"] == case]
         for key, label in NEEDED_KEYS:
             e = ensemble(rs, key, body)
@@ -315,7 +319,7 @@ def needed_table(rows) -> list[str]:
             for t in NEEDED_TOL:
                 n = needed(err, t)
                 cells.append(f"{n // 1000}k" if n else f"> {max(err) // 1000}k")
-            name = f"{case} ({'P = 3 h' if body == 'main' else 'still'})" if case == "default" else case
+            name = f"{case} ({'P = 3 h' if body == 'main' else 'still'})" if case.startswith("default") else case
             lines.append(f"| {name} | {label} | {ref:.4g} ({ns[-1] // 1000}k) | " +
                          ", ".join(f"{n // 1000}k {100 * x:.1f} %" for n, x in sorted(err.items())) +
                          " | " + " | ".join(cells) + " |")
@@ -325,13 +329,13 @@ def needed_table(rows) -> list[str]:
 def table(args):
     rows = read_rows()
     lines = []
-    for case in ("default", "qstar"):
+    for case in CASES:
         rs = [r for r in rows if r["scene"] == case]
         if not rs:
             continue
-        bodies = ["main", "still"] if case == "default" else ["main"]
+        bodies = ["main", "still"] if case.startswith("default") else ["main"]
         for body in bodies:
-            lines.append(f"\n**{case}{' (' + ('P = 3 h' if body == 'main' else 'still twin') + ')' if case == 'default' else ''}**"
+            lines.append(f"\n**{case}{' (' + ('P = 3 h' if body == 'main' else 'still twin') + ')' if case.startswith('default') else ''}**"
                          " — mean ± standard error over the flaw seeds (n seeds)\n")
             ns = sorted({r["N_requested"] for r in rs})
             lines.append("| observable | " + " | ".join(f"{n // 1000}k" for n in ns) + " | order p | Richardson |")
@@ -391,12 +395,14 @@ def _figure(rows):
     keys = [("M_LR", "M_LR/M_tot"), ("M_ej", "M_ej/M_tot"), ("mu_ej", "mu_ej"), ("handoff_mass_above_vesc", "hand-off mass > v_esc")]
     fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.4))
     for ax, (k, label) in zip(axes, keys):
-        for case, body, mk in (("default", "main", "o"), ("default", "still", "s"), ("qstar", "main", "^")):
+        for case, body, mk in (("default", "main", "o"), ("default", "still", "s"), ("qstar", "main", "^"),
+                               ("default_fcc", "main", "o"), ("default_fcc", "still", "s"), ("qstar_fcc", "main", "^")):
             e = ensemble([r for r in rows if r["scene"] == case], k, body)
             if e:
                 ns = sorted(e)
                 ax.errorbar(ns, [e[n][0] for n in ns], yerr=[0 if e[n][1] != e[n][1] else e[n][1] for n in ns],
-                            marker=mk, capsize=3, label=f"{case} {body}")
+                            marker=mk, capsize=3, ls="--" if case.endswith("_fcc") else "-",
+                            mfc="none" if case.endswith("_fcc") else None, label=f"{case} {body}")
         ax.set_xscale("log")
         ax.set_xlabel("N (target particles)")
         ax.set_title(label)
@@ -429,6 +435,9 @@ def main(argv=None):
     if a.cmd == "run":
         run_row(a.case, a.n, a.seed, a.ranks)
     elif a.cmd == "queue":
+        bad = [c for c in a.cases.split(",") if c not in PLAN]
+        if bad:
+            raise SystemExit(f"convergence: --cases: unknown {', '.join(bad)} (known: {', '.join(CASES)})")
         queue(a.upto, a.ranks, a.cases.split(","))
     elif a.cmd == "table":
         table(a)
