@@ -239,10 +239,13 @@ def ensemble(rows, key, body="main"):
 
 def richardson(ns, f, se=None):
     """Observed order p and the extrapolated value from the three finest points, f(h) = f* + C h^p
-    with h = N^(-1/3); None where the differences do not shrink monotonically, or where the last
-    one is within twice its noise (se: the points' standard errors; nan = unknown, taken as 0)."""
+    with h = N^(-1/3); None where the differences do not shrink monotonically, where the last
+    one is within twice its noise, or where one of the three has no noise estimate (se: the
+    points' standard errors; nan = one seed)."""
     if len(ns) < 3:
         return None
+    if se is not None and any(x != x for x in se[-3:]):
+        return None  # a single seed at one of the three: no noise to judge the differences by
     h = np.asarray(ns[-3:], dtype=float) ** (-1.0 / 3.0)
     f1, f2, f3 = f[-3:]
     d1, d2 = f2 - f1, f3 - f2
@@ -354,6 +357,7 @@ def table(args):
                 ns_e = sorted(e)
                 rk = richardson(ns_e, [e[n][0] for n in ns_e], [e[n][1] for n in ns_e])
                 why = "needs 3 N" if len(e) < 3 else (
+                    "one seed at a finest N" if any(e[n][1] != e[n][1] for n in ns_e[-3:]) else
                     "last step within noise" if _within_noise(e, ns_e) else "not monotone")
                 lines.append(f"| {label} | " + " | ".join(cells) + " | " +
                              (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else f"{why} | |"))
