@@ -374,8 +374,8 @@ void FixRotSPHIntegrate::local_limits(double *loc, tagint &lim_tag, int &lim_q)
           n2 += w * st.S[i][k] * st.S[i][k];
           d2 += w * st.dS[i][k] * st.dS[i][k];
         }
-        const double w = cd_stress_reduced ? 1.0 - std::fmin(std::fmax(st.D[i], 0.0), 1.0) : 1.0;
-        if (w > 0.0) crit(std::sqrt(n2), w * std::sqrt(d2), s_S, 4);
+        const double intact = cd_stress_reduced ? 1.0 - std::fmin(std::fmax(st.D[i], 0.0), 1.0) : 1.0;
+        if (intact > 0.0) crit(std::sqrt(n2), intact * std::sqrt(d2), s_S, 4);
       }
     }
   }
