@@ -56,12 +56,19 @@ def size_collections(h, hgrow: float = HGROW, ratio: float = 1.5, most: int = 6)
 
 
 def neighbors(skin: float, h_collections: list[float] | None = None) -> list[str]:
-    """The SPH neighbour settings: rebuilt whenever needed (the integrator forces a rebuild on
-    displacement plus h growth); ``multi`` size collections when bounds are given."""
+    """The SPH neighbour settings: rebuilt whenever needed (LAMMPS's check; with fix
+    rotsph/integrate, :data:`REBUILD_BY_INTEGRATOR` hands the decision to the fix); ``multi``
+    size collections when bounds are given."""
     if not h_collections:
         return [f"neighbor {num(skin, 'skin')} bin", "neigh_modify every 1 delay 0 check yes"]
     return [f"neighbor {num(skin, 'skin')} multi", "neigh_modify every 1 delay 0 check yes",
             collections(h_collections)]
+
+
+#: after fix rotsph/integrate: the fix decides every rebuild (displacement relative to the
+#: neighbours and h growth, reneighbor.h); LAMMPS's own check, on absolute displacement, would
+#: rebuild every particle's list whenever one fast ejectum crosses half the skin
+REBUILD_BY_INTEGRATOR = "neigh_modify every 1000000000 delay 0 check no"
 
 
 def collections(h_collections: list[float]) -> str:

@@ -87,7 +87,8 @@ class SPHRun:
             cmds += commands.stabilize(scene)
         elif fracture and not restored:
             cmds += commands.flaws(scene)
-        cmds += [commands.integrate(scene, target_only_group=fracture), "timestep 1e-6"]
+        cmds += [commands.integrate(scene, target_only_group=fracture), commands.REBUILD_BY_INTEGRATOR,
+                 "timestep 1e-6"]
         cmds += commands.thermo()
         if time != 0.0 or step != 0:
             cmds.append(f"reset_timestep {integer(step, 'step')} time {num(time, 'time')}")

@@ -61,7 +61,7 @@ def setup_sph(lmp, p: Particles, box_lo, box_hi, *, periodic=(False, False, Fals
     for t, (name, kw) in materials.items():
         cmds.append(f"pair_coeff {int(t)} {int(t)} {word(name, 'material')} {_kw(kw, 'material')}")
     cmds += [f"fix integrate all rotsph/integrate {_kw(integrate or {}, 'fix rotsph/integrate')}",
-             f"timestep {num(timestep, 'timestep')}"]
+             commands.REBUILD_BY_INTEGRATOR, f"timestep {num(timestep, 'timestep')}"]
     try:
         for c in cmds:
             lmp.command(c)

@@ -11,6 +11,8 @@
 #include "output.h"
 #include "pair.h"
 #include "pair_rotsph_solid.h"
+#include "reneighbor.h"
+#include "domain.h"
 #include "timer.h"
 #include "update.h"
 #include "utils.h"
@@ -37,7 +39,8 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
   next_reneighbor = -1;
   scalar_flag = 1;
   vector_flag = 1;
-  size_vector = 9;
+  size_vector = 10;
+  comm_forward = PyroSPH::RENEIGH_RECORD;
   extscalar = 0;
   extvector = 0;
   global_freq = 1;
@@ -101,6 +104,12 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
     } else if (k == "dtmin") {
       dtmin = num(i, "dtmin");
       positive("dtmin", dtmin);
+    } else if (k == "reneighbor") {
+      if (i + 1 >= narg) error->all(FLERR, "fix rotsph/integrate: keyword 'reneighbor' is missing its value");
+      const std::string v = arg[++i];
+      if (v == "relative") reneigh_relative = true;
+      else if (v == "absolute") reneigh_relative = false;
+      else error->all(FLERR, "fix rotsph/integrate: unknown reneighbor '{}' (relative, absolute)", v);
     } else if (k == "adapt") {
       if (i + 1 >= narg) error->all(FLERR, "fix rotsph/integrate: keyword 'adapt' is missing its value");
       adapt = utils::logical(FLERR, arg[++i], false, lmp) == 1;
@@ -252,24 +261,75 @@ void FixRotSPHIntegrate::initial_integrate(int)
 }
 
 // Force a rebuild when displacement plus h growth since the last build could let a pair into
-// the kernel support unseen: a pair outside the list had r >= h_i + h_j + skin at the build.
+// the kernel support unseen: a pair outside the list had r >= h_i + h_j + skin at the build, so
+// it is safe while |d_i - d_j| + dh_i + dh_j stays below skin (0.9 skin: a margin for round-off).
+// First the bound of every pair, 2 (max |d| + max(dh, 0)); where that fails and the box is not
+// periodic, the bound per pair of neighbouring cells (reneighbor.h), with the ghosts' positions,
+// displacements and h growth sent by their owners.
 void FixRotSPHIntegrate::post_integrate()
 {
   Extra X = extra(atom);
   double **x = atom->x;
-  double dmax = 0.0, dhmax = 0.0;
-  for (int i = 0; i < atom->nlocal; i++) {
+  const double *h = atom->radius;
+  const int nlocal = atom->nlocal;
+  double dmax = 0.0, dhmax = 0.0, hmax = 0.0;
+  for (int i = 0; i < nlocal; i++) {
     const double dx = x[i][0] - X.xhold[i][0], dy = x[i][1] - X.xhold[i][1],
                  dz = x[i][2] - X.xhold[i][2];
     dmax = std::fmax(dmax, dx * dx + dy * dy + dz * dz);
-    dhmax = std::fmax(dhmax, atom->radius[i] - X.hhold[i]);
+    dhmax = std::fmax(dhmax, h[i] - X.hhold[i]);
+    hmax = std::fmax(hmax, h[i]);
   }
-  double loc[2] = {std::sqrt(dmax), dhmax}, all[2];
-  MPI_Allreduce(loc, all, 2, MPI_DOUBLE, MPI_MAX, world);
-  if (all[0] + all[1] > 0.45 * neighbor->skin) {
-    next_reneighbor = update->ntimestep;
-    nforced++;
+  double loc[3] = {std::sqrt(dmax), dhmax, hmax}, all[3];
+  MPI_Allreduce(loc, all, 3, MPI_DOUBLE, MPI_MAX, world);
+  if (all[0] + all[1] <= 0.45 * neighbor->skin) return;
+  const bool periodic = domain->xperiodic || domain->yperiodic || domain->zperiodic;
+  if (reneigh_relative && !periodic && all[2] > 0.0) {
+    const int nall = nlocal + atom->nghost;
+    constexpr int R = PyroSPH::RENEIGH_RECORD;
+    reneigh_rec.resize(static_cast<size_t>(R) * nall);
+    comm->forward_comm(this);    // the ghosts' records
+    for (int i = 0; i < nlocal; i++) {
+      double *r = &reneigh_rec[static_cast<size_t>(R) * i];
+      for (int k = 0; k < 3; k++) {
+        r[k] = x[i][k];
+        r[3 + k] = x[i][k] - X.xhold[i][k];
+      }
+      r[6] = h[i] - X.hhold[i];
+    }
+    // a pair inside its support is within h_i + h_j <= 2 max h: one cell or two adjacent ones
+    double bound = PyroSPH::relative_displacement_bound(nall, reneigh_rec.data(), 2.0 * all[2]), worst;
+    MPI_Allreduce(&bound, &worst, 1, MPI_DOUBLE, MPI_MAX, world);
+    if (worst <= 0.9 * neighbor->skin) {
+      nspared++;
+      return;
+    }
   }
+  next_reneighbor = update->ntimestep;
+  nforced++;
+}
+
+// the record of a local atom for its ghosts: x, displacement and h growth since the build
+int FixRotSPHIntegrate::pack_forward_comm(int n, int *list, double *buf, int, int *)
+{
+  Extra X = extra(atom);
+  double **x = atom->x;
+  int m = 0;
+  for (int k = 0; k < n; k++) {
+    const int j = list[k];
+    for (int c = 0; c < 3; c++) buf[m++] = x[j][c];
+    for (int c = 0; c < 3; c++) buf[m++] = x[j][c] - X.xhold[j][c];
+    buf[m++] = atom->radius[j] - X.hhold[j];
+  }
+  return m;
+}
+
+void FixRotSPHIntegrate::unpack_forward_comm(int n, int first, double *buf)
+{
+  constexpr int R = PyroSPH::RENEIGH_RECORD;
+  int m = 0;
+  for (int j = first; j < first + n; j++)
+    for (int c = 0; c < R; c++) reneigh_rec[static_cast<size_t>(R) * j + c] = buf[m++];
 }
 
 void FixRotSPHIntegrate::final_integrate()
@@ -470,6 +530,7 @@ double FixRotSPHIntegrate::compute_vector(int n)
     case 6: return deriv_tag;
     case 7: return deriv_q;
     case 8: return dt_div;
+    case 9: return (double) nspared;
     case 5: {
       double loc = (double) nclamped, all;
       MPI_Allreduce(&loc, &all, 1, MPI_DOUBLE, MPI_SUM, world);

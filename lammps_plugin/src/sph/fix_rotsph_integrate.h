@@ -1,12 +1,16 @@
 // pyrotsph: fix rotsph/integrate — time integration of the SPH state (x, v, rho, e, S, D, h):
 // the predictor-corrector of the method (default) or kick-drift-kick leapfrog, with an adaptive
 // time step from the CFL condition, the value-to-derivative criterion, an acceleration
-// criterion and (optional) the divergence criterion. It also forces neighbour-list rebuilds when h grows (LAMMPS checks displacement only).
+// criterion and (optional) the divergence criterion. It also decides when the neighbour list is
+// rebuilt: from the growth of h and the particles' relative displacements (reneighbor.h; LAMMPS
+// checks absolute displacement only), or with `reneighbor absolute` from the largest displacement.
 #ifndef PYROTSPH_FIX_ROTSPH_INTEGRATE_H
 #define PYROTSPH_FIX_ROTSPH_INTEGRATE_H
 
 #include "fix.h"
 #include "state.h"
+
+#include <vector>
 
 namespace LAMMPS_NS {
 
@@ -27,6 +31,8 @@ class FixRotSPHIntegrate : public Fix {
   int modify_param(int, char **) override;
   double compute_scalar() override;
   double compute_vector(int) override;
+  int pack_forward_comm(int, int *, double *, int, int *) override;
+  void unpack_forward_comm(int, int, double *) override;
 
  protected:
   enum { PC, LEAPFROG } scheme = PC;
@@ -46,6 +52,12 @@ class FixRotSPHIntegrate : public Fix {
   // last step's criteria (for output)
   double dt_cfl = 0, dt_deriv = 0, dt_acc = 0, dt_div = 0, dt_last = 0;
   bigint nforced = 0, nclamped = 0;
+  // neighbour-list trigger: relative displacements per cell pair (default), or the largest
+  // displacement (`reneighbor absolute`; also where the box is periodic). nspared: steps at
+  // which the largest displacement would have rebuilt the list and the relative bound did not.
+  bool reneigh_relative = true;
+  bigint nspared = 0;
+  std::vector<double> reneigh_rec;    // x, d, dh of local + ghost atoms (reneighbor.h)
   double deriv_tag = 0, deriv_q = 0;    // atom and quantity that limited the derivative dt
   double tstop = -1.0;    // fix_modify ID tstop T: land on T exactly and end the run there
   bool stopped = false;

@@ -15,6 +15,7 @@
 #include "update.h"
 #include "utils.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -166,10 +167,20 @@ void *PairRotSPHSolid::extract(const char *str, int &dim)
 
 /* ---------------------------------------------------------------------- */
 
+// Per-atom scratch for local + ghost atoms; a term that is off has none (its pointer stays null).
+// Re-done when atoms outgrow it or the pair_style keywords change which terms are on.
+int PairRotSPHSolid::scratch_terms() const
+{
+  return (balsara ? 1 : 0) | (astress ? 2 : 0) | (correction ? 4 : 0) | (av && !energy_compatible ? 8 : 0) |
+      (energy_compatible ? 16 : 0) | (shear_body && strength ? 32 : 0);
+}
+
 void PairRotSPHSolid::grow_scratch()
 {
-  if (atom->nmax <= nmax) return;
-  nmax = atom->nmax;
+  const int terms = scratch_terms();
+  if (atom->nmax <= nmax && terms == nmax_terms) return;
+  nmax = std::max(nmax, atom->nmax);
+  nmax_terms = terms;
   memory->destroy(pres);
   memory->destroy(cs);
   memory->destroy(bals);
@@ -182,18 +193,23 @@ void PairRotSPHSolid::grow_scratch()
   memory->destroy(pq);
   memory->destroy(shear);
   memory->destroy(xsum);
-  memory->create(pq, nmax, "rotsph:pq");
-  memory->create(shear, nmax, "rotsph:shear");
-  memory->create(xsum, nmax, 15, "rotsph:xsum");
+  bals = deav = pq = nullptr;
+  rstress = msum = vbar = xsum = nullptr;
+  shear = nullptr;
   memory->create(pres, nmax, "rotsph:p");
   memory->create(cs, nmax, "rotsph:cs");
-  memory->create(bals, nmax, "rotsph:balsara");
   memory->create(qstress, nmax, 6, "rotsph:q");
-  memory->create(rstress, nmax, 6, "rotsph:r");
-  memory->create(msum, nmax, 6, "rotsph:m");
   memory->create(gsum, nmax, 9, "rotsph:g");
-  memory->create(deav, nmax, "rotsph:deav");
-  memory->create(vbar, nmax, 3, "rotsph:vbar");
+  if (terms & 1) memory->create(bals, nmax, "rotsph:balsara");
+  if (terms & 2) memory->create(rstress, nmax, 6, "rotsph:r");
+  if (terms & 4) memory->create(msum, nmax, 6, "rotsph:m");
+  if (terms & 8) memory->create(deav, nmax, "rotsph:deav");
+  if (terms & 16) memory->create(vbar, nmax, 3, "rotsph:vbar");
+  if (terms & 32) {
+    memory->create(pq, nmax, "rotsph:pq");
+    memory->create(shear, nmax, "rotsph:shear");
+    memory->create(xsum, nmax, 15, "rotsph:xsum");
+  }
 }
 
 // EOS, effective stress and artificial stress of every local and ghost particle.
@@ -209,13 +225,13 @@ void PairRotSPHSolid::pointwise(int nall)
     pres[i] = p;
     cs[i] = c;
     const double ir2 = 1.0 / (rho * rho);
-    pq[i] = -p * ir2;
+    if (pq) pq[i] = -p * ir2;
     // carries shear strength: not fully damaged, not melted (von Mises Y > 0) — OpenSPH's
     // "stress reducing" factor > 0; ghosts get it from their forwarded D, e and type.
     // shear[i] = the body (atom type) if it does, else -1: a shear pair has shear[i] == shear[j] >= 0
     const bool carries = strength && m.rheology.has_strength() && dmg < 1.0 &&
         (m.rheology.kind != RheologyKind::VONMISES || m.rheology.yield(state.e[i], dmg) > 0.0);
-    shear[i] = carries ? type[i] : -1;
+    if (shear) shear[i] = carries ? type[i] : -1;
     double *q = qstress[i];
     if (strength && m.rheology.has_strength()) {
       // von Mises already limited S by (1-D) Y; a purely elastic solid loses S with damage.
@@ -714,6 +730,9 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
 
 double PairRotSPHSolid::memory_usage()
 {
-  return (double) nmax * (3 + 6 + 6 + 6 + 9 + 1 + 3 + 1 + 15) * sizeof(double) + nmax * sizeof(int) +
+  const int t = nmax_terms;
+  const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
+      ((t & 8) ? 1 : 0) + ((t & 16) ? 3 : 0) + ((t & 32) ? 16 : 0);
+  return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
       fpair_store.capacity() * sizeof(double) + fpair_keep.capacity();
 }

@@ -64,8 +64,8 @@ class PairRotSPHSolid : public Pair {
   std::vector<PyroSPH::Material> mats;    // indexed by atom type
   std::vector<int> has_mat;
 
-  // per-atom scratch (local + ghost), sized nmax
-  int nmax = 0;
+  // per-atom scratch (local + ghost), sized nmax, for the terms in nmax_terms (scratch_terms())
+  int nmax = 0, nmax_terms = -1;
   double *pres = nullptr, *cs = nullptr, *bals = nullptr;
   double **qstress = nullptr;    // sigma / rho^2 (Voigt 6)
   double **rstress = nullptr;    // artificial stress R (Voigt 6)
@@ -92,6 +92,7 @@ class PairRotSPHSolid : public Pair {
   bool viscosity_keyword(int narg, char **arg, int &i);
   bool scheme_keyword(int narg, char **arg, int &i);
   bool numerics_keyword(int narg, char **arg, int &i);
+  int scratch_terms() const;
   void grow_scratch();
   void pointwise(int nall);
   template <int CORR, int BODY> void loop_gradient();

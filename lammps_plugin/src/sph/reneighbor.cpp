@@ -1,0 +1,72 @@
+// pyrotsph: when the SPH neighbour list must be rebuilt (reneighbor.h).
+#include "reneighbor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <unordered_map>
+#include <vector>
+
+namespace PyroSPH {
+
+namespace {
+// cell coordinates in 21 bits each; far particles are clamped into the outermost cells, which
+// only merges cells (a larger box: a more cautious bound)
+constexpr int64_t OFF = int64_t(1) << 20;
+inline int64_t coord(double x, double inv)
+{
+  const double lim = static_cast<double>(OFF - 2);
+  return static_cast<int64_t>(std::fmin(std::fmax(std::floor(x * inv), -lim), lim));
+}
+inline uint64_t key(int64_t ix, int64_t iy, int64_t iz)
+{
+  return (uint64_t(ix + OFF) << 42) | (uint64_t(iy + OFF) << 21) | uint64_t(iz + OFF);
+}
+struct Cell {
+  int64_t ix, iy, iz;
+  double lo[3], hi[3];    // box of the displacement vectors [m]
+  double dh;              // largest growth of h [m], at least 0 (as the bound of every pair)
+};
+}    // namespace
+
+double relative_displacement_bound(int n, const double *rec, double L)
+{
+  if (n <= 0) return 0.0;
+  const double inv = 1.0 / L;
+  std::unordered_map<uint64_t, int> index;
+  index.reserve(static_cast<size_t>(n) / 4 + 16);
+  std::vector<Cell> cells;
+  for (int i = 0; i < n; i++) {
+    const double *r = rec + static_cast<size_t>(RENEIGH_RECORD) * i;
+    const int64_t ix = coord(r[0], inv), iy = coord(r[1], inv), iz = coord(r[2], inv);
+    auto it = index.emplace(key(ix, iy, iz), static_cast<int>(cells.size()));
+    if (it.second) {
+      cells.push_back({ix, iy, iz, {r[3], r[4], r[5]}, {r[3], r[4], r[5]}, std::fmax(r[6], 0.0)});
+      continue;
+    }
+    Cell &c = cells[it.first->second];
+    for (int k = 0; k < 3; k++) {
+      c.lo[k] = std::fmin(c.lo[k], r[3 + k]);
+      c.hi[k] = std::fmax(c.hi[k], r[3 + k]);
+    }
+    c.dh = std::fmax(c.dh, r[6]);
+  }
+  double worst = 0.0;
+  for (const Cell &a : cells)
+    for (int dx = -1; dx <= 1; dx++)
+      for (int dy = -1; dy <= 1; dy++)
+        for (int dz = -1; dz <= 1; dz++) {
+          const auto it = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
+          if (it == index.end()) continue;
+          const Cell &b = cells[it->second];
+          double d2 = 0.0;
+          for (int k = 0; k < 3; k++) {
+            const double span = std::fmax(a.hi[k], b.hi[k]) - std::fmin(a.lo[k], b.lo[k]);
+            d2 += span * span;
+          }
+          worst = std::fmax(worst, std::sqrt(d2) + a.dh + b.dh);
+        }
+  return worst;
+}
+
+}    // namespace PyroSPH

@@ -1,0 +1,26 @@
+// pyrotsph: when the SPH neighbour list must be rebuilt, from relative displacements.
+//
+// The size list holds the pairs with r < h_i + h_j + skin at its build. A pair outside it can
+// enter the kernel support h_i + h_j only if |d_i - d_j| + dh_i + dh_j > skin (d: displacement,
+// dh: growth of h since the build). LAMMPS bounds |d_i - d_j| by 2 max |d| over all particles,
+// so late in an impact one fast ejectum rebuilds the list of every particle at every step.
+// Here the bound is taken per pair of neighbouring cells of edge L >= 2 max h, binned at the
+// current positions, so that a pair inside its support lies in one cell or in two adjacent ones:
+// the diagonal of the box that holds both cells' displacement vectors, plus both cells' largest
+// dh. A part of the flow that moves as a whole (the impactor in flight, a stream of ejecta)
+// rebuilds nothing; only relative motion counts.
+#ifndef PYROTSPH_RENEIGHBOR_H
+#define PYROTSPH_RENEIGHBOR_H
+
+namespace PyroSPH {
+
+//! Values per particle in the records given to relative_displacement_bound: x (3) [m], the
+//! displacement since the build (3) [m], the growth of h since the build [m].
+constexpr int RENEIGH_RECORD = 7;
+
+//! The largest bound on |d_i - d_j| + dh_i + dh_j [m] over the pairs of particles that lie in
+//! one cell or in two adjacent cells of edge L [m]; n records of RENEIGH_RECORD doubles.
+double relative_displacement_bound(int n, const double *records, double L);
+
+}    // namespace PyroSPH
+#endif
