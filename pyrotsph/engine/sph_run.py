@@ -212,8 +212,8 @@ class SPHRun:
         self.lmp.command("delete_atoms group far compress no")
         self.lmp.command("group far delete")
         # the gravity energy of the diagnostics must be that of the particles left: evaluate it
-        # now (the next chunk still re-does its set-up on the same state: same trajectory)
-        self.lmp.command("run 0 post no")
+        # now, in one set-up (the next chunk still re-does its set-up on the same state: same
+        # trajectory)
         self.need_setup = True
         self.advance(0)  # forces and gravity energy of the live set (the next chunk's set-up)
         return int(far.sum())
