@@ -186,9 +186,17 @@ def write_data(path, p: Particles, box_lo, box_hi, ntypes=None, title="pyrotsph 
                   ["%d", "%d", "%.17g", "%.17g", "%.17g"])
 
 
+#: rows per formatting call in _rows: the call's Python floats and text (~0.75 kB per row of
+#: the state section) stay a few MB whatever the particle count
+_ROWS_PER_CALL = 4096
+
+
 def _rows(f, cols, fmt):
-    """The columns as text lines, what np.savetxt(f, np.column_stack(cols), fmt=fmt) writes, in one
-    formatting call (2-3 times faster: the SPH phases write a data file after every chunk)."""
+    """The columns as text lines, what np.savetxt(f, np.column_stack(cols), fmt=fmt) writes, one
+    formatting call per block of rows (2-3 times faster: the SPH phases write a data file after
+    every chunk)."""
     a = np.column_stack(cols)
-    if len(a):
-        f.write((" ".join(fmt) + "\n") * len(a) % tuple(a.ravel().tolist()))
+    line = " ".join(fmt) + "\n"
+    for k in range(0, len(a), _ROWS_PER_CALL):
+        b = a[k:k + _ROWS_PER_CALL]
+        f.write(line * len(b) % tuple(b.ravel().tolist()))
