@@ -37,6 +37,22 @@ def setup(datafile: str, skin: float, flaws: bool = False, boundary: str = "m m 
             + neighbors(skin, h_collections))
 
 
+def empty_box(lo, hi, ntypes: int = 2, flaws: bool = False) -> list[str]:
+    """An SPH phase's box [m] and atom style, before its atoms are created through the library
+    (SPHRun: no data file between chunks), with the SPH state arrays (and restored flaws'),
+    boundaries m m m, no spatial sorting (far ejecta would make too many sort bins)."""
+    bounds = " ".join(f"{num(a, 'box')} {num(b, 'box')}" for a, b in zip(lo, hi))
+    return (["units si", "atom_style sphere", "atom_modify map array sort 0 0.0", "newton off", "boundary m m m",
+             "comm_modify vel yes", STATE_FIX] + ([FLAWS_FIX] if flaws else [])
+            + [f"region rotsph_box block {bounds}", f"create_box {integer(ntypes, 'ntypes')} rotsph_box"])
+
+
+def after_atoms(skin: float, h_collections: list[float] | None = None) -> list[str]:
+    """What :func:`setup` issues after read_data, for atoms created through the library: the
+    target/impactor groups and the neighbour settings."""
+    return ["group target type 1", "group impactor type 2"] + neighbors(skin, h_collections)
+
+
 def size_collections(h, hgrow: float = HGROW, ratio: float = 1.5, most: int = 6) -> list[float]:
     """Upper bounds of 2h [m] for LAMMPS's ``neighbor multi`` size collections.
 

@@ -54,10 +54,11 @@ class SPHRun:
                  time: float = 0.0, step: int = 0, restore: dict | None = None, skin: float | None = None,
                  log_append: bool = False):
         """box_half [m]: the box is at least [-box_half, box_half]^3 and always holds every
-        particle (with a margin), so a run restarted from any saved state reads its data file.
+        particle (with a margin), so a run restarted from any saved state has all its atoms.
+        The phase's first instance (not log_append) also writes p as <phase>.data.
         time [s], step: where a resumed run continues (the diagnostics' series goes on).
-        restore: {LAMMPS per-atom name: values in p's order} set after the set-up (state that a
-        data file does not carry, e.g. d_D13 of a checkpoint). skin [m]: the neighbour skin
+        restore: {LAMMPS per-atom name: values in p's order} set after the atoms are created
+        (state that Particles does not carry, e.g. d_D13 of a checkpoint). skin [m]: the neighbour skin
         (default 0.3 max h; a continued run keeps the phase's). log_append: continue the LAMMPS
         log of the phase rather than start it anew."""
         from .lmp import new_lammps
@@ -69,9 +70,9 @@ class SPHRun:
         self.workdir = workdir
         self.datafile = os.path.join(workdir, f"{phase}.data")
         self.logfile = os.path.join(workdir, f"{phase}.log")
-        if self.comm.rank == 0:
-            write_data(self.datafile, p, *_box(p, box_half), ntypes=2)
-        self.comm.Barrier()
+        box = _box(p, box_half)
+        if self.comm.rank == 0 and not log_append:  # the state the phase starts from (docs/output.md)
+            write_data(self.datafile, p, *box, ntypes=2)
         fresh_log = self.comm.rank == 0 and not log_append
         self.lmp = _Checked(new_lammps(log=self.logfile if fresh_log else None), self.logfile)
         if log_append:
@@ -80,7 +81,13 @@ class SPHRun:
         restored = p.flaws is not None
         self.skin = 0.3 * float(np.max(p.h)) if skin is None else float(skin)
         self._collections = commands.size_collections(p.h)
-        cmds = commands.setup(self.datafile, skin=self.skin, flaws=restored, h_collections=self._collections)
+        # the atoms through the library, not a data file: every value exact and no text to write
+        # and parse after each chunk (on any number of ranks each keeps the atoms of its
+        # sub-domain in the given order, as read_data does)
+        for c in commands.empty_box(*box, ntypes=2, flaws=restored):
+            self.lmp.command(c)
+        self._create_atoms(p)
+        cmds = commands.after_atoms(self.skin, self._collections)
         cmds += [commands.pair_style(scene, fracture=fracture), commands.material(scene)]
         cmds += commands.gravity(scene) + commands.frame(scene)
         if phase == "stabilization":
@@ -98,26 +105,44 @@ class SPHRun:
             cmds.append(commands.BALANCE)
         for c in cmds:
             self.lmp.command(c)
-        self._exact_masses(p, restore or {})
+        self._set_atoms(p, restore or {})  # arrays the pair style and fixes create (d_D13)
         self.need_setup = True
         self.h_setup = float(np.max(p.h))
         self.escaped: list[dict] = []
         self._e0, self._warned = None, False  # first total energy of this run; warned once
 
-    def _exact_masses(self, p: Particles, restore: dict):
-        """read_data of atom_style sphere takes a density and recomputes the mass from it (off
-        by round-off): set the masses exactly, so a resumed run starts from the saved state;
-        likewise the arrays of `restore`."""
+    def _create_atoms(self, p: Particles):
+        """The particles as atoms (every rank passes all; each keeps those in its sub-domain),
+        with h, mass, the SPH state and restored flaws set exactly."""
+        n = len(p)
+        ids = np.asarray(p.ids if p.ids is not None else np.arange(1, n + 1), dtype=np.int64)
+        made = self.lmp.create_atoms(n, ids.tolist(), np.asarray(p.type, dtype=np.int64).tolist(),
+                                     np.ascontiguousarray(p.x, dtype=float).ravel().tolist(),
+                                     np.ascontiguousarray(p.v, dtype=float).ravel().tolist())
+        if int(made) != n or int(self.lmp.get_natoms()) != n:  # made: the count over all ranks
+            raise LammpsRunError(f"ERROR: create_atoms made {self.lmp.get_natoms()} of {n} atoms "
+                                 f"(a particle outside the box?) (log: {self.logfile})")
+        values = {"radius": p.h, "rmass": p.m, "d_rho": p.rho, "d_e": p.e, "d2_S": p.S, "d_D": p.D}
+        if p.flaws is not None:
+            values.update({"i_nflaws": p.flaws["nflaws"], "d_eps_min": p.flaws["eps_min"],
+                           "d_eps_max": p.flaws["eps_max"], "d_h_flaw": p.flaws["h_flaw"]})
+        self._set_atoms(p, values)
+
+    def _set_atoms(self, p: Particles, values: dict):
+        """Per-atom arrays {LAMMPS name: values in p's order} onto this rank's atoms (by ID)."""
+        if not values:
+            return
+        n = len(p)
+        ids = np.asarray(p.ids if p.ids is not None else np.arange(1, n + 1), dtype=np.int64)
         nlocal = self.lmp.extract_global("nlocal")
-        ids = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
-        pids = np.asarray(p.ids if p.ids is not None else np.arange(1, len(p) + 1), dtype=np.int64)
-        order = np.argsort(pids)
-        mine = order[np.searchsorted(pids[order], ids)]
-        for name, values in [("rmass", p.m)] + list(restore.items()):
+        here = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
+        order = np.argsort(ids)
+        mine = order[np.searchsorted(ids[order], here)]
+        for name, v in values.items():
             arr = self.lmp.numpy.extract_atom(name)
             if arr is None:
                 raise KeyError(f"no per-atom quantity {name!r} to restore")
-            arr[:nlocal] = np.asarray(values)[mine]
+            arr[:nlocal] = np.broadcast_to(np.asarray(v), (n,) + arr.shape[1:])[mine]
 
     @property
     def time(self) -> float:
