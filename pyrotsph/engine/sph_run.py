@@ -135,6 +135,8 @@ class SPHRun:
         n = len(p)
         ids = np.asarray(p.ids if p.ids is not None else np.arange(1, n + 1), dtype=np.int64)
         nlocal = self.lmp.extract_global("nlocal")
+        if nlocal == 0:  # a rank without atoms
+            return
         here = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
         order = np.argsort(ids)
         mine = order[np.searchsorted(ids[order], here)]

@@ -62,13 +62,21 @@ NO_ALTERNATIVE = {("material", "preset")}  # basalt is the only preset
 
 
 class FakeLammps:
-    """Records the commands; SPHRun's constructor only issues commands."""
+    """Records the commands; SPHRun's constructor only issues commands and creates atoms."""
 
     def __init__(self, *a, **k):
         self.commands = []
+        self.natoms = 0
 
     def command(self, c):
         self.commands.append(c)
+
+    def create_atoms(self, n, *a, **k):  # the atoms' state is in the data file SPHRun writes
+        self.natoms = n
+        return n
+
+    def get_natoms(self):
+        return self.natoms
 
     def extract_global(self, name):  # no atoms: SPHRun's exact-mass pass has nothing to set
         return 0
