@@ -279,7 +279,7 @@ def _append(rnd):
 def table(rows=None):
     """The side-by-side table of docs/performance.md: one line per round and config."""
     rows = rows if rows is not None else (json.load(open(RESULTS)) if os.path.exists(RESULTS) else [])
-    out = ["| round | cores | OpenSPH SPH p-steps/s | pyrotsph SPH p-steps/s | ratio | steps (OpenSPH / ours) | "
+    out = ["| round (version) | cores | OpenSPH SPH p-steps/s | pyrotsph SPH p-steps/s | ratio | steps (OpenSPH / ours) | "
            "SPH wall [s] | stab + SPH wall [s] | peak RSS / particle (OpenSPH / ours) | load start-end | rejected |",
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for rnd in rows:
@@ -289,7 +289,7 @@ def table(rows=None):
             p = [r for r in rnd["runs"] if r["code"] == "pyrotsph" and r["ranks"] == c][0]
             rss_o = (o["peak_rss_bytes"] - e_o) / o["particles"]
             rss_p = (p["peak_rss_bytes"] - p["empty_rss_bytes"]) / p["particles"]
-            out.append(f"| {rnd['round']} | {c} | {o['sph']['particle_steps_per_s']:.3g} | {p['sph']['particle_steps_per_s']:.3g} | "
+            out.append(f"| {rnd['round']} ({rnd.get('version', '?')}) | {c} | {o['sph']['particle_steps_per_s']:.3g} | {p['sph']['particle_steps_per_s']:.3g} | "
                        f"{p['sph']['particle_steps_per_s'] / o['sph']['particle_steps_per_s']:.2f} | "
                        f"{o['sph']['steps']} / {p['sph']['steps']} | {o['sph']['wall_s']:.1f} / {p['sph']['wall_s']:.1f} | "
                        f"{o['stabilization']['wall_s'] + o['sph']['wall_s']:.1f} / {p['stabilization']['wall_s'] + p['sph']['wall_s']:.1f} | "
