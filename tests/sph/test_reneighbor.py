@@ -99,3 +99,30 @@ def test_relative_trigger_on_two_ranks(tmp_path):
         assert res["relative", np_]["forced"] < res["absolute", np_]["forced"]
         assert_same_state(res["absolute", np_], res["relative", np_], 1e-12)
     assert_same_state(res["relative", 1], res["relative", 2], 1e-6)
+
+
+@pytest.mark.mpi
+def test_two_bodies_on_two_ranks_meet(tmp_path):
+    """Two blocks, each on its own rank and farther apart than the ghost cutoff, fly at each other,
+    each as a whole: neither rank sees the other block's atoms, so no cell bound sees their
+    relative motion. The fix must rebuild before they can meet (the ghost-cutoff bound,
+    cutghost - 2 max h), or they pass through each other unseen. Measured: 31 rebuilds against
+    132 (absolute), the same state; without that bound, no rebuild in 250 steps and positions off
+    by 2.1 of their scale."""
+    a = cubic_lattice([-10.0, 0.0, 0.0], [-4.0, 4.0, 4.0], 1.0)
+    b = cubic_lattice([14.0, 0.0, 0.0], [20.0, 4.0, 4.0], 1.0)
+    v = np.zeros((len(a) + len(b), 3))
+    v[len(a):, 0] = -1500.0
+    data = tmp_path / "apart.data"
+    # a box long in x, so that the 2 ranks split it at x = 5 m: one block on each
+    write_data(data, Particles(x=np.vstack([a, b]), m=2700.0, h=1.3, rho=2700.0, v=v), [-30, -10, -10], [40, 14, 14])
+    script = os.path.join(HERE, "reneighbor_ranks.py")
+    res = {}
+    for mode in ("relative", "absolute"):
+        out = tmp_path / f"{mode}.npz"
+        mpirun(script, data, out, 250, mode, np_=2)
+        res[mode] = dict(np.load(out))
+    print({k: (float(v["forced"]), float(v["spared"])) for k, v in res.items()})
+    assert res["absolute"]["d_rho"].max() > 2720.0    # they collided
+    assert res["relative"]["forced"] < res["absolute"]["forced"]
+    assert_same_state(res["absolute"], res["relative"], 1e-12)

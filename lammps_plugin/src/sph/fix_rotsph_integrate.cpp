@@ -284,7 +284,14 @@ void FixRotSPHIntegrate::post_integrate()
   MPI_Allreduce(loc, all, 3, MPI_DOUBLE, MPI_MAX, world);
   if (all[0] + all[1] <= 0.45 * neighbor->skin) return;
   const bool periodic = domain->xperiodic || domain->yperiodic || domain->zperiodic;
-  if (reneigh_relative && !periodic && all[2] > 0.0) {
+  // On several ranks the cell bound sees only each rank's local and ghost atoms. An atom that
+  // was no ghost of a rank at the build was farther than the ghost cutoff from that rank's
+  // sub-domain, so it meets one of its atoms only after the two together moved cutghost - 2 max h:
+  // rebuild before that, whatever their relative motion (so also two bodies on two ranks that
+  // approach each other, each moving as a whole).
+  const double cutghost = std::fmin(comm->cutghost[0], std::fmin(comm->cutghost[1], comm->cutghost[2]));
+  const bool ghosts_hold = comm->nprocs == 1 || 2.0 * all[0] <= 0.9 * (cutghost - 2.0 * all[2]);
+  if (reneigh_relative && !periodic && ghosts_hold && all[2] > 0.0) {
     const int nall = nlocal + atom->nghost;
     constexpr int R = PyroSPH::RENEIGH_RECORD;
     reneigh_rec.resize(static_cast<size_t>(R) * nall);
