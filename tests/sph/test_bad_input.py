@@ -69,6 +69,8 @@ def test_material_not_defined(lmp, tmp_path):
     ("wobble", ["unknown keyword", "wobble"]),
     ("divergence -0.005", ["divergence", ">= 0", "-0.005"]),
     ("divergence", ["divergence", "missing its value"]),
+    ("reneighbor sometimes", ["unknown reneighbor", "sometimes", "relative, absolute"]),
+    ("reneighbor", ["reneighbor", "missing its value"]),
 ])
 def test_integrator_errors(lmp, tmp_path, args, words):
     base(lmp, tmp_path)
