@@ -193,8 +193,7 @@ _ROWS_PER_CALL = 4096
 
 def _rows(f, cols, fmt):
     """The columns as text lines, what np.savetxt(f, np.column_stack(cols), fmt=fmt) writes, one
-    formatting call per block of rows (2-3 times faster: the SPH phases write a data file after
-    every chunk)."""
+    formatting call per block of rows (2-3 times faster than savetxt)."""
     a = np.column_stack(cols)
     line = " ".join(fmt) + "\n"
     for k in range(0, len(a), _ROWS_PER_CALL):

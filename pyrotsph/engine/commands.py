@@ -17,6 +17,16 @@ BALANCE = "balance 1.02 shift xyz 20 1.01"
 HGROW = 2.0
 
 
+def _preamble(boundary: str, impact: bool, flaws: bool) -> list[str]:
+    """Units, atom style and the SPH state arrays (and restored flaws'), before any atom."""
+    if not (isinstance(boundary, str) and len(boundary.split()) == 3
+            and all(b in ("p", "f", "m", "s") for b in boundary.split())):
+        raise ValueError(f"boundary: expected three of p, f, s, m, got {boundary!r}")
+    return (["units si", "atom_style sphere", "atom_modify map array" + (" sort 0 0.0" if impact else ""),
+             "newton off", f"boundary {boundary}", "comm_modify vel yes", STATE_FIX]
+            + ([FLAWS_FIX] if flaws else []))
+
+
 def setup(datafile: str, skin: float, flaws: bool = False, boundary: str = "m m m",
           impact: bool = True, h_collections: list[float] | None = None) -> list[str]:
     """Box, atom style and the particles (with their SPH state, and restored flaws) from a data file.
@@ -24,32 +34,23 @@ def setup(datafile: str, skin: float, flaws: bool = False, boundary: str = "m m 
     boundary: three of p, f, m (checked). impact: the target/impactor groups, and no spatial
     sorting (far ejecta would make too many sort bins). h_collections: upper bounds of 2h [m]
     (:func:`size_collections`) for ``neighbor multi``; None: one bin grid for all (``bin``)."""
-    if not (isinstance(boundary, str) and len(boundary.split()) == 3
-            and all(b in ("p", "f", "m", "s") for b in boundary.split())):
-        raise ValueError(f"boundary: expected three of p, f, s, m, got {boundary!r}")
     read = f"read_data {path_arg(datafile, 'datafile')} fix ROTSPH_STATE NULL {STATE_SECTION}"
     if flaws:
         read += f" fix ROTSPH_FLAWS NULL {FLAWS_SECTION}"
-    return (["units si", "atom_style sphere", "atom_modify map array" + (" sort 0 0.0" if impact else ""),
-             "newton off", f"boundary {boundary}", "comm_modify vel yes", STATE_FIX]
-            + ([FLAWS_FIX] if flaws else []) + [read]
-            + (["group target type 1", "group impactor type 2"] if impact else [])
-            + neighbors(skin, h_collections))
+    pre = _preamble(boundary, impact, flaws) + [read]
+    return pre + (after_atoms(skin, h_collections) if impact else neighbors(skin, h_collections))
 
 
 def empty_box(lo, hi, ntypes: int = 2, flaws: bool = False) -> list[str]:
-    """An SPH phase's box [m] and atom style, before its atoms are created through the library
-    (SPHRun: no data file between chunks), with the SPH state arrays (and restored flaws'),
-    boundaries m m m, no spatial sorting (far ejecta would make too many sort bins)."""
+    """An impact phase's box [m] (boundaries m m m) and atom style, as :func:`setup` makes them,
+    but empty: SPHRun creates the atoms through the library (no data file between chunks)."""
     bounds = " ".join(f"{num(a, 'box')} {num(b, 'box')}" for a, b in zip(lo, hi))
-    return (["units si", "atom_style sphere", "atom_modify map array sort 0 0.0", "newton off", "boundary m m m",
-             "comm_modify vel yes", STATE_FIX] + ([FLAWS_FIX] if flaws else [])
+    return (_preamble("m m m", True, flaws)
             + [f"region rotsph_box block {bounds}", f"create_box {integer(ntypes, 'ntypes')} rotsph_box"])
 
 
 def after_atoms(skin: float, h_collections: list[float] | None = None) -> list[str]:
-    """What :func:`setup` issues after read_data, for atoms created through the library: the
-    target/impactor groups and the neighbour settings."""
+    """After the atoms of an impact phase: the target/impactor groups and the neighbour settings."""
     return ["group target type 1", "group impactor type 2"] + neighbors(skin, h_collections)
 
 

@@ -318,7 +318,7 @@ def _snapshot(ph: _Phase, st: dict):
 def _restart_point(ph: _Phase, st: dict):
     """After every chunk: the state as a checkpoint holds it, written if output.checkpoint_every
     wall seconds have passed; then the run continues from that state through the path a resumed
-    run takes (a new LAMMPS instance from a data file of the saved state, :func:`_continued`).
+    run takes (a new LAMMPS instance that gets the saved state through the library, :func:`_continued`).
     So a run resumed from any checkpoint continues exactly as the uninterrupted run did, and the
     trajectory does not depend on when the checkpoints were written (docs/output.md)."""
     ck = _saved_state(ph, st)
