@@ -329,8 +329,42 @@ def needed_table(rows) -> list[str]:
     return lines
 
 
+#: the table of "N needed" as pyrotsph check reads it (written by `table`)
+PACKAGED = os.path.join(REPO, "pyrotsph", "data", "resolution.json")
+#: the cases pyrotsph check quotes, with what they are (the default lattice's rows)
+PACKAGED_CASES = {"default_fcc": "the default scene (inputs/default.toml: 10 km basalt, P = 3 h, "
+                                 "Q/Q*_D = 0.3 at 5 km/s and 45 deg)",
+                  "qstar_fcc": "the Q*_D case (10 km basalt, still, head-on at Q = Q*_D, 5 km/s)"}
+
+
+def resolution_data(rows) -> dict:
+    """{case: {what, observables: {key: {reference, reference_N, error: {N: one run's error},
+    needed: {tol: N or None}}}}} of the packaged cases' main bodies (error_of_one_run, needed)."""
+    out = {}
+    for case, what in PACKAGED_CASES.items():
+        rs = [r for r in rows if r["scene"] == case]
+        obs = {}
+        for key, _ in NEEDED_KEYS:
+            e = ensemble(rs, key, "main")
+            if len(e) < 2:
+                continue
+            ns = sorted(e)
+            ref, err = error_of_one_run(e, ns)
+            obs[key] = {"reference": ref, "reference_N": ns[-1],
+                        "error": {str(n): round(x, 4) for n, x in sorted(err.items())},
+                        "needed": {f"{t:g}": needed(err, t) for t in NEEDED_TOL}}
+        if obs:
+            out[case] = {"what": what, "observables": obs}
+    return {"source": "benchmarks/results/convergence/rows.jsonl (docs/convergence.md, 'N needed')",
+            "cases": out}
+
+
 def table(args):
     rows = read_rows()
+    os.makedirs(os.path.dirname(PACKAGED), exist_ok=True)
+    with open(PACKAGED, "w") as f:
+        json.dump(resolution_data(rows), f, indent=1)
+        f.write("\n")
     lines = []
     for case in CASES:
         rs = [r for r in rows if r["scene"] == case]

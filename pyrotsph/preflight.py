@@ -132,6 +132,7 @@ def preflight(scene, *, output_check=True) -> dict:
     info["lengths_s"] = {"stabilization": st.time if st.enabled else 0.0, "sph": scene.numerics.end_time,
                          "nbody": t_nb if re.enabled else 0.0, "nbody_automatic": auto and re.enabled}
     info["cost"] = _cost(scene, n, info["lengths_s"])
+    info["resolution"] = resolution(scene.target.particles)
     warnings = warnings_of(scene)
     if output_check:
         warnings += _output_warning(scene)
@@ -162,6 +163,59 @@ def _cost(scene, n, lengths) -> dict:
             "sph_particle_steps": sph, "nbody_steps": nb_steps, "nbody_s": s_nb, "core_hours": total / 3600.0,
             "basis": f"CFL steps x particles at {SPH_RATE:g} particle-steps per core-second (SPH), the N-body "
                      f"phase at dt_max; rough: a factor of ~5"}
+
+
+def resolution_table() -> dict:
+    """The measured resolution errors (pyrotsph/data/resolution.json, written by
+    ``benchmarks/convergence.py table`` from the convergence study's rows; docs/convergence.md)."""
+    import json
+    from importlib import resources
+
+    return json.loads(resources.files("pyrotsph").joinpath("data", "resolution.json").read_text())
+
+
+def resolution(n_target: int, table: dict | None = None) -> dict:
+    """What the convergence study measured near this target particle count, case by case: one
+    run's error at the finest measured N <= n_target (its bias against the finest N of the study,
+    its seed scatter and the reference's noise), and the N each tolerance needs. Measured on two
+    scenes only (the default one and the Q*_D case): for another scene a guide, not its error.
+    {case: {what, at_N, observables: {key: {error, reference, reference_N, needed}}}}."""
+    table = resolution_table() if table is None else table
+    out = {}
+    for case, c in table["cases"].items():
+        obs = {}
+        for key, o in c["observables"].items():
+            ns = sorted(int(k) for k in o["error"])
+            below = [k for k in ns if k <= n_target]
+            at = below[-1] if below else None
+            beyond = n_target >= o["reference_N"]
+            obs[key] = {"error": None if at is None or beyond else o["error"][str(at)], "at_N": at,
+                        "beyond_study": beyond, "coarsest_N": ns[0], "checked_up_to_N": ns[-1],
+                        "reference": o["reference"], "reference_N": o["reference_N"], "needed": o["needed"]}
+        out[case] = {"what": c["what"], "observables": obs}
+    return out
+
+
+def _resolution_lines(res: dict, n_target: int) -> list[str]:
+    lines = []
+    for case, c in res.items():
+        name = c["what"].split(" (")[0].removeprefix("the ")
+        obs = c["observables"]
+        lr = obs.get("M_LR") or next(iter(obs.values()))
+        if lr["beyond_study"]:
+            text = f"not measured at or beyond the study's finest N ({lr['reference_N'] // 1000}k)"
+        elif lr["error"] is None:
+            text = f"not measured below the study's coarsest N ({lr['coarsest_N'] // 1000}k)"
+        else:
+            text = ", ".join(f"{k} {100 * o['error']:.0f} %" for k, o in obs.items() if o["error"] is not None)
+            text += f" at {lr['at_N'] // 1000}k"
+        need = lr["needed"].get("0.1")
+        need = f"N >= {need // 1000}k" if need else f"more than {lr['checked_up_to_N'] // 1000}k"
+        lines.append(f"  resolution  {name}: {text} (10 % in M_LR: {need})")
+    if lines:
+        lines.insert(0, f"  resolution  one run's error at N = {n_target} as measured on two scenes "
+                        "(docs/convergence.md, 'N needed'); for another scene a guide only")
+    return lines
 
 
 def _output_warning(scene) -> list[dict]:
@@ -211,6 +265,7 @@ def report(info) -> str:
     lines.append(f"  cost      {_core_time(c['core_hours'])} (set-up aside): SPH ~{c['sph_steps']:.3g} steps x "
                  f"{n['total']} particles, stabilisation {c['stabilization_particle_steps']:.3g} particle-steps, "
                  f"N-body ~{c['nbody_steps']:.3g} steps ({nb_cost}); rough, a factor of ~5")
+    lines += _resolution_lines(info.get("resolution") or {}, t["particles"])
     for d in info.get("auto") or []:
         lines.append(f"  auto      {d['field']}: {d['reason']}")
     lines.append(f"  output    {sc['output']['dir']}")

@@ -99,3 +99,29 @@ def load_scene_from(**kw):
 
     d = Path(tempfile.mkdtemp())
     return load_scene(write(d, **kw))
+
+
+def test_the_resolution_error_is_the_convergence_study_s():
+    """pyrotsph check quotes one run's resolution error from the packaged table, which is the
+    convergence study's (benchmarks/convergence.py table, from the committed rows): the same
+    numbers, looked up at the finest measured N at or below the scene's N."""
+    import importlib.util
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    spec = importlib.util.spec_from_file_location("convergence", os.path.join(root, "benchmarks", "convergence.py"))
+    cv = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cv)
+    table = preflight.resolution_table()
+    assert table == json.loads(json.dumps(cv.resolution_data(cv.read_rows())))  # regenerated with the rows
+    lr = table["cases"]["default_fcc"]["observables"]["M_LR"]
+    ns = sorted(int(k) for k in lr["error"])
+    at = preflight.resolution(ns[1] + 1, table)["default_fcc"]["observables"]["M_LR"]
+    assert (at["at_N"], at["error"]) == (ns[1], lr["error"][str(ns[1])])
+    assert preflight.resolution(ns[0] - 1, table)["default_fcc"]["observables"]["M_LR"]["error"] is None
+    beyond = preflight.resolution(lr["reference_N"], table)["default_fcc"]["observables"]["M_LR"]
+    assert beyond["beyond_study"] and beyond["error"] is None
+    # and what check prints for the default N (20k): the table's 20k errors
+    text = "\n".join(preflight._resolution_lines(preflight.resolution(20000, table), 20000))
+    line = next(x for x in text.splitlines() if "default scene" in x)
+    assert f"M_LR {100 * lr['error']['20000']:.0f} %, " in line and " at 20k " in line

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from ... import preflight
 from .. import campaign as cp
 from .knobs import COLUMNS, ERRORS, STRICT
 from .planning import Plan
@@ -131,6 +132,9 @@ def table(p: Plan) -> dict:
             "noise": {"runs": [r["id"] for r in seeds], "rms_error": noise},
             "columns": COLUMNS, "errors": {k: v[0] for k, v in ERRORS.items()},
             "convergence": convergence([r for r in rows if r["knob"] in ("reference", "N") and r["role"] != "still-twin"]),
+            # the resolution error the N knob cannot see from below: the convergence study's
+            # one-run error at the reference's N (preflight.resolution; docs/convergence.md)
+            "resolution": preflight.resolution(sc.target.particles),
             "budget": {"cpu_s": float(np.nansum([_f(r.get("cpu_s")) for r in rows])),
                        "cost_s": float(np.nansum([_f(r.get("cost_s")) for r in rows])),
                        "wall_s": float(np.nansum([_f(r.get("wall_s")) for r in rows]))},
@@ -220,6 +224,14 @@ def markdown(t: dict) -> str:
                    f"{g(r['sph_steps'], '.0f')} | {g(r['cpu_s'], '.0f')} | {g(r['peak_rss_mb'], '.0f')} | "
                    + " | ".join(g(r[c], f) for c, f in cols) + " |")
     out.append("| *flaw-seed noise (rms)* | | | | | | | " + " | ".join(g(nz.get(c[4:]), f) for c, f in cols) + " |")
+    res = t.get("resolution") or {}
+    if res:
+        out.append("")
+        out.append("The resolution error at the reference's N, from the convergence study (docs/convergence.md, "
+                   "'N needed'; measured on two scenes, for another a guide): "
+                   + "; ".join(f"{c['what'].split(' (')[0].removeprefix('the ')}: " + ", ".join(
+                       f"{k} {100 * o['error']:.0f} % at {o['at_N'] // 1000}k" if o["error"] is not None else f"{k} not measured"
+                       for k, o in c["observables"].items()) for c in res.values()) + ".")
     return "\n".join(out)
 
 
