@@ -42,7 +42,8 @@ PLAN = {"default": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: 
         "qstar": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: [1234, 1235, 1236],
                   50000: [1234, 1235], 100000: [1234]}}
 # the same scenes on fcc, the default lattice since 2026-12-24 (the rows above are on hcp)
-PLAN["default_fcc"] = {n: s for n, s in PLAN["default"].items() if n <= 100000}
+PLAN["default_fcc"] = {**{n: s for n, s in PLAN["default"].items() if n <= 20000},
+                       50000: [1234, 1235], 100000: [1234, 1235], 200000: [1234, 1235]}
 PLAN["qstar_fcc"] = {n: s for n, s in PLAN["qstar"].items() if n <= 100000}
 CASES = ("default", "default_fcc", "qstar", "qstar_fcc")
 
@@ -239,9 +240,11 @@ def ensemble(rows, key, body="main"):
 
 def richardson(ns, f, se=None):
     """Observed order p and the extrapolated value from the three finest points, f(h) = f* + C h^p
-    with h = N^(-1/3); None where the differences do not shrink monotonically, where the last
-    one is within twice its noise, or where one of the three has no noise estimate (se: the
-    points' standard errors; nan = one seed)."""
+    with h = N^(-1/3); None where the differences do not shrink monotonically (over the four
+    finest points where there are four: three points alone always fit some p, and a flat step
+    before them says the asymptotic range has not started), where the last one is within twice
+    its noise, or where one of the three has no noise estimate (se: the points' standard errors;
+    nan = one seed)."""
     if len(ns) < 3:
         return None
     if se is not None and any(x != x for x in se[-3:]):
@@ -251,6 +254,10 @@ def richardson(ns, f, se=None):
     d1, d2 = f2 - f1, f3 - f2
     if d1 == 0 or d1 * d2 <= 0 or abs(d2) >= abs(d1):
         return None
+    if len(ns) >= 4:
+        d0 = f[-3] - f[-4]
+        if d0 * d1 <= 0 or abs(d1) >= abs(d0):
+            return None
     if se is not None:
         e2, e3 = (0.0 if x != x else x for x in se[-2:])
         if abs(d2) < 2.0 * np.hypot(e2, e3):
@@ -392,7 +399,8 @@ def table(args):
                 rk = richardson(ns_e, [e[n][0] for n in ns_e], [e[n][1] for n in ns_e])
                 why = "needs 3 N" if len(e) < 3 else (
                     "one seed at a finest N" if any(e[n][1] != e[n][1] for n in ns_e[-3:]) else
-                    "last step within noise" if _within_noise(e, ns_e) else "not monotone")
+                    "last step within noise" if _within_noise(e, ns_e) else
+                    "not monotone" + (" (4 finest)" if len(e) >= 4 else ""))
                 lines.append(f"| {label} | " + " | ".join(cells) + " | " +
                              (f"{rk['order']:.2f} | {rk['extrapolated']:.4g} |" if rk else f"{why} | |"))
         # cost per phase of the main body, first seed
