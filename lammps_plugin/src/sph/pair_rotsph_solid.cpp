@@ -7,6 +7,7 @@
 #include "error.h"
 #include "force.h"
 #include "fracture.h"
+#include "hot.h"
 #include "kernel.h"
 #include "memory.h"
 #include "neigh_list.h"
@@ -35,7 +36,7 @@ PairRotSPHSolid::PairRotSPHSolid(LAMMPS *lmp) : Pair(lmp)
   // the reach of a pair is h_i + h_j (radius = h): `neighbor multi` with size collections
   // bins each h class on its own grid instead of every particle on the largest h's
   finitecutflag = 1;
-  fill_table<63>(force_table);
+  fill_table<255>(pair_table);
 }
 
 PairRotSPHSolid::~PairRotSPHSolid()
@@ -58,10 +59,17 @@ PairRotSPHSolid::~PairRotSPHSolid()
   memory->destroy(xsum);
 }
 
+// pair_table[I], I = strength | av << 1 | balsara << 2 | astress << 3 | compatible << 4 |
+// body << 5 | grad << 6 | correction << 7: only the loops compute() can ask for are compiled
+// (with Balsara the gradient runs on its own first, so grad = 0 and correction is not a parameter)
 template <int I> void PairRotSPHSolid::fill_table(LoopFn *t)
 {
-  t[I] = &PairRotSPHSolid::loop_forces<(I & 1), (I >> 1) & 1, (I >> 2) & 1, (I >> 3) & 1,
-                                       (I >> 4) & 1, (I >> 5) & 1>;
+  constexpr int BALS = (I >> 2) & 1, GRAD = (I >> 6) & 1, CORR = (I >> 7) & 1;
+  if constexpr ((GRAD && !BALS) || (!GRAD && BALS && !CORR))
+    t[I] = &PairRotSPHSolid::loop_pairs<GRAD, CORR, (I & 1), (I >> 1) & 1, BALS, (I >> 3) & 1,
+                                        (I >> 4) & 1, (I >> 5) & 1>;
+  else
+    t[I] = nullptr;
   if constexpr (I > 0) fill_table<I - 1>(t);
 }
 
@@ -262,19 +270,26 @@ void PairRotSPHSolid::pointwise(int nall)
   }
 }
 
-// Pass 1: sums for the velocity gradient and (CORR) the correction tensor. BODY: pairs that may
+// The gradient sums: the velocity gradient and (CORR) the correction tensor. BODY: pairs that may
 // not carry shear (different bodies, or a particle without shear strength) go to xsum instead,
 // so gsum/msum are the shear sums and gsum + xsum the sums over every pair.
-template <int CORR, int BODY> void PairRotSPHSolid::loop_gradient()
+template <int CORR, int BODY> void PairRotSPHSolid::zero_gradient_sums(int nall)
 {
-  double **x = atom->x, **v = atom->v;
-  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
-  const int nall = atom->nlocal + atom->nghost;
   for (int i = 0; i < nall; i++) {
     for (int k = 0; k < 9; k++) gsum[i][k] = 0.0;
     if (CORR) for (int k = 0; k < 6; k++) msum[i][k] = 0.0;
     if (BODY) for (int k = 0; k < 15; k++) xsum[i][k] = 0.0;
   }
+}
+
+// Pass 1 on its own, for Balsara's switch (the forces need the gradient first); without it
+// loop_pairs<GRAD = 1> does these sums in the force loop, in the same order, to the bit.
+template <int CORR, int BODY> PYROTSPH_HOT void PairRotSPHSolid::loop_gradient()
+{
+  double **x = atom->x, **v = atom->v;
+  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
+  const int nall = atom->nlocal + atom->nghost;
+  zero_gradient_sums<CORR, BODY>(nall);
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
@@ -493,13 +508,20 @@ void PairRotSPHSolid::damage_rates()
   }
 }
 
-// Pass 2: accelerations from stress divergence, artificial viscosity and artificial stress.
-// BODY: a pair that may not carry shear (see loop_gradient) gets the pressure part only.
-template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void PairRotSPHSolid::loop_forces()
+// The pair loop: accelerations from stress divergence, artificial viscosity and artificial
+// stress, and (COMPAT) the pair forces for the compatible energy. GRAD: the gradient sums of
+// loop_gradient too, from the same distance and kernel gradient, in the same order (to the bit):
+// the forces need no gradient, so one pass serves both unless Balsara's switch (BALS) needs the
+// gradient first. BODY: a pair that may not carry shear (see loop_gradient) gets the pressure
+// part of the force only.
+template <int GRAD, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
+PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
 {
+  static_assert(!(GRAD && BALS), "Balsara's switch needs the gradient before the forces");
   double **x = atom->x, **v = atom->v, **f = atom->f;
   const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
   const int nall = atom->nlocal + atom->nghost;
+  if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
   if (AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
@@ -526,6 +548,9 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
     const int shi = BODY ? shear[i] : 0;
     const double pqi = BODY ? pq[i] : 0.0;
     double fxi = 0.0, fyi = 0.0, fzi = 0.0, dei = 0.0;
+    // GRAD: i's gradient sums in registers (to xsum[i] at the end if i carries no shear)
+    const double voli = GRAD ? mi / rhoi : 0.0;
+    double gi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, Mi[6] = {0, 0, 0, 0, 0, 0};
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
     for (int jj = 0; jj < jnum; jj++, ip++) {
@@ -541,6 +566,46 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
       const double r = std::sqrt(rsq);
       const double F = Kernel::grad_over_r(r, hij);
       const double gx = F * dx, gy = F * dy, gz = F * dz;
+      const double dvx = vxi - v[j][0], dvy = vyi - v[j][1], dvz = vzi - v[j][2];
+      if (GRAD) {
+        // t = (v_i - v_j) (x) grad_i W, s = F r r; G_i += V_j (v_j - v_i) (x) grad_i W,
+        // G_j += V_i (v_i - v_j) (x) grad_j W (same sign); M_i += -V_j F r r (symmetric)
+        const double volj = rmass[j] / rho[j];
+        double t[9], sr[6];
+        t[0] = dvx * gx; t[1] = dvx * gy; t[2] = dvx * gz;
+        t[3] = dvy * gx; t[4] = dvy * gy; t[5] = dvy * gz;
+        t[6] = dvz * gx; t[7] = dvz * gy; t[8] = dvz * gz;
+        if (CORR) {
+          sr[0] = F * dx * dx; sr[1] = F * dy * dy; sr[2] = F * dz * dz;
+          sr[3] = F * dx * dy; sr[4] = F * dx * dz; sr[5] = F * dy * dz;
+        }
+        if (BODY && shi >= 0 && shear[j] != shi) {
+          // a left-out pair of a shear particle (another body, or j without shear): rare, in memory
+          double *xi15 = xsum[i], *xj = xsum[j];
+          for (int k = 0; k < 9; k++) {
+            xi15[k] -= volj * t[k];
+            xj[k] -= voli * t[k];
+          }
+          if (CORR)
+            for (int k = 0; k < 6; k++) {
+              xi15[9 + k] -= volj * sr[k];
+              xj[9 + k] -= voli * sr[k];
+            }
+        } else {
+          // a shear pair, or (i carries no shear) a left-out one whose i part stays in gi
+          double *gj = (BODY && shi < 0) ? xsum[j] : gsum[j];
+          double *mj = (BODY && shi < 0) ? xsum[j] + 9 : (CORR ? msum[j] : nullptr);
+          for (int k = 0; k < 9; k++) {
+            gi[k] -= volj * t[k];
+            gj[k] -= voli * t[k];
+          }
+          if (CORR)
+            for (int k = 0; k < 6; k++) {
+              Mi[k] -= volj * sr[k];
+              mj[k] -= voli * sr[k];
+            }
+        }
+      }
       const double *qj = qstress[j];
       double T[6];
       if (BODY && (shi < 0 || shear[j] != shi)) {
@@ -561,7 +626,6 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
         for (int k = 0; k < 6; k++) T[k] += fr * (ri[k] + rj[k]);
       }
       double pi_ij = 0.0;
-      const double dvx = vxi - v[j][0], dvy = vyi - v[j][1], dvz = vzi - v[j][2];
       if (AV) {
         const double vr = dvx * dx + dvy * dy + dvz * dz;
         if (vr < 0.0) {
@@ -597,9 +661,13 @@ template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void P
     f[i][1] += mi * fyi;
     f[i][2] += mi * fzi;
     if (AV && !COMPAT) deav[i] += dei;
+    if (GRAD) {
+      double *gsi = (BODY && shi < 0) ? xsum[i] : gsum[i];
+      double *msi = (BODY && shi < 0) ? xsum[i] + 9 : (CORR ? msum[i] : nullptr);
+      for (int k = 0; k < 9; k++) gsi[k] += gi[k];
+      if (CORR) for (int k = 0; k < 6; k++) msi[k] += Mi[k];
+    }
   }
-  if (AV && !COMPAT)
-    for (int i = 0; i < atom->nlocal; i++) state.de[i] += deav[i];
 }
 
 /* ---------------------------------------------------------------------- */
@@ -623,28 +691,34 @@ void PairRotSPHSolid::compute(int eflag, int vflag)
   pointwise(nall);
 
   const bool body = shear_body && strength;
-  if (correction) {
-    if (body) loop_gradient<1, 1>();
-    else loop_gradient<1, 0>();
-  } else {
-    if (body) loop_gradient<0, 1>();
-    else loop_gradient<0, 0>();
-  }
-  finish_gradient();
-  if (fracture_active) damage_rates();
-
-  if (balsara) {
-    comm_mode = COMM_BALSARA;
-    comm->forward_comm(this);
-  }
   const int idx = (strength ? 1 : 0) | (av ? 2 : 0) | (balsara ? 4 : 0) | (astress ? 8 : 0) |
       (energy_compatible ? 16 : 0) | (body ? 32 : 0);
-  (this->*force_table[idx])();
+  if (balsara) {
+    // the switch needs div v and curl v of every neighbour before the forces: two passes
+    if (correction) {
+      if (body) loop_gradient<1, 1>();
+      else loop_gradient<1, 0>();
+    } else {
+      if (body) loop_gradient<0, 1>();
+      else loop_gradient<0, 0>();
+    }
+    finish_gradient();
+    comm_mode = COMM_BALSARA;
+    comm->forward_comm(this);
+    (this->*pair_table[idx])();
+  } else {
+    (this->*pair_table[idx | 64 | (correction ? 128 : 0)])();    // gradient and forces in one pass
+    finish_gradient();
+  }
+  if (fracture_active) damage_rates();
+  // AV heating after finish_gradient, which sets de (the same sums in the same order either way)
+  if (av && !energy_compatible)
+    for (int i = 0; i < nlocal; i++) state.de[i] += deav[i];
 }
 
 // Compatibly-differenced energy (Owen 2014): each pair's work F_ij . (vbar_i - vbar_j) dtk is
 // split equally between i and j, so kinetic + internal energy is conserved to round-off.
-void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
+PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
 {
   if (!energy_compatible) return;
   state.refresh(lmp);

@@ -1,7 +1,8 @@
 // pyrotsph: pair style rotsph/solid — the SPH derivatives of a solid body.
-// One neighbour loop for the velocity gradient (with the correction tensor), one for the
-// stress-divergence accelerations, artificial viscosity/stress and heating. Optional terms are
-// template parameters of the loops, so a term that is switched off is not in the compiled loop.
+// One neighbour loop for the velocity gradient (with the correction tensor), the
+// stress-divergence accelerations, artificial viscosity/stress and heating (two loops, gradient
+// first, with Balsara's switch). Optional terms are template parameters of the loops, so a term
+// that is switched off is not in the compiled loop.
 // `shear_pairs body` (OpenSPH's "sum only undamaged"): the shear terms (velocity gradient for
 // Hooke's law, correction tensor, deviatoric stress divergence) are summed only over pairs of one
 // body (atom type) whose particles both carry shear strength; pressure and AV act on every pair.
@@ -95,14 +96,16 @@ class PairRotSPHSolid : public Pair {
   int scratch_terms() const;
   void grow_scratch();
   void pointwise(int nall);
+  template <int CORR, int BODY> void zero_gradient_sums(int nall);
   template <int CORR, int BODY> void loop_gradient();
   void correction_inverse(const double *M, double *C) const;
   void finish_gradient();
   void damage_rates();    // per local particle: d(D^(1/3))/dt (only when fracture is active)
-  template <int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY> void loop_forces();
+  template <int GRAD, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
+  void loop_pairs();
   using LoopFn = void (PairRotSPHSolid::*)();
   template <int I> static void fill_table(LoopFn *t);
-  LoopFn force_table[64];
+  LoopFn pair_table[256];    // the compiled loop_pairs, by fill_table's index (null: never asked for)
 };
 
 }    // namespace LAMMPS_NS
