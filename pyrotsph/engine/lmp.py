@@ -104,3 +104,25 @@ def new_lammps(*, log=None, screen=False, comm=None, args=()):
                       RuntimeWarning, stacklevel=3)
         lmp.command(f"plugin load {path_arg(plugin_path(), 'plugin')}")
     return lmp
+
+
+def create_atoms(lmp, ids, types, x, v) -> int:
+    """lammps_create_atoms from numpy arrays, without the Python lists the lammps module's
+    wrapper asks for (at 100k atoms, ~30 MB of Python objects on every rank and ~0.1 s per
+    call). ids (n,), types (n,), x and v (n, 3) [m, m/s]; every rank passes all atoms and each
+    keeps those in its sub-domain. Returns the number made, over all ranks."""
+    import ctypes
+
+    import numpy as np
+    from lammps.core import ExceptionCheck
+
+    n = len(ids)
+    tag = np.ascontiguousarray(ids, dtype=np.int64 if ctypes.sizeof(lmp.c_tagint) == 8 else np.int32)
+    typ = np.ascontiguousarray(types, dtype=np.intc)
+    xs = np.ascontiguousarray(x, dtype=np.float64).reshape(n * 3)
+    vs = np.ascontiguousarray(v, dtype=np.float64).reshape(n * 3)
+    f = lmp.lib.lammps_create_atoms
+    f.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 5 + [ctypes.c_int]
+    f.restype = ctypes.c_int
+    with ExceptionCheck(lmp):
+        return f(lmp.lmp, n, tag.ctypes.data, typ.ctypes.data, xs.ctypes.data, vs.ctypes.data, None, 0)

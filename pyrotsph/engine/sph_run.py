@@ -11,7 +11,7 @@ import numpy as np
 from .. import budgets
 from . import commands
 from ..frames import to_inertial
-from .lmp import integer, num, path_arg
+from .lmp import create_atoms, integer, num, path_arg
 from ..particles import Particles, write_data
 from ..scene import Scene
 from .sph_setup import gather
@@ -116,9 +116,7 @@ class SPHRun:
         with h, mass, the SPH state and restored flaws set exactly."""
         n = len(p)
         ids = np.asarray(p.ids if p.ids is not None else np.arange(1, n + 1), dtype=np.int64)
-        made = self.lmp.create_atoms(n, ids.tolist(), np.asarray(p.type, dtype=np.int64).tolist(),
-                                     np.ascontiguousarray(p.x, dtype=float).ravel().tolist(),
-                                     np.ascontiguousarray(p.v, dtype=float).ravel().tolist())
+        made = create_atoms(self.lmp._lmp, ids, p.type, p.x, p.v)
         if int(made) != n or int(self.lmp.get_natoms()) != n:  # made: the count over all ranks
             raise LammpsRunError(f"ERROR: create_atoms made {self.lmp.get_natoms()} of {n} atoms "
                                  f"(a particle outside the box?) (log: {self.logfile})")
