@@ -28,7 +28,7 @@ DIAG_FIELDS = ("time", "step", "dt", "kinetic_energy", "internal_energy", "poten
                "natoms", "wall_time", "removed_kinetic_energy", "removed_internal_energy",
                "removed_potential_energy", "removed_momentum", "removed_angular_momentum",
                "total_energy", "total_momentum", "total_angular_momentum", "momentum_scale",
-               "angular_momentum_scale")
+               "angular_momentum_scale", "h_clamped")
 SNAP_FIELDS = ("id", "type", "x", "v", "mass", "h", "rho", "e", "S", "D", "p")
 
 

@@ -197,7 +197,10 @@ class SPHRun:
                "momentum": budgets.momentum(m, v), "angular_momentum": budgets.angular_momentum(m, x, v),
                "damaged_mass": float(np.sum(m * D)), "fully_damaged_mass": float(np.sum(m[D >= 0.999])),
                "escaped_mass": float(sum(e["mass"].sum() for e in self.escaped)),
-               "natoms": len(m), "wall_time": wall}
+               "natoms": len(m), "wall_time": wall,
+               # h values the integrator held at the neighbour reach's cap (h_cap = hgrow max h
+               # at the chunk's start) since this LAMMPS instance began: 0 unless h outgrew it
+               "h_clamped": self.fix_vector("integrate", 5)}
         row.update(budgets.totals(row, budgets.removed_totals(self.escaped)))
         row["momentum_scale"] = float(np.sum(m * np.linalg.norm(v, axis=1))) + sum(
             float(np.sum(e["mass"] * np.linalg.norm(e["v"], axis=1))) for e in self.escaped)

@@ -113,6 +113,8 @@ def test_far_particle_is_recorded_and_removed_with_its_mass(impact):
     removed = np.where(d5["time"] >= t_rem, 1, 0)
     np.testing.assert_array_equal(d5["natoms"] + removed, n0)
     np.testing.assert_array_equal(d5["escaped_mass"], removed * m_ej)
+    # no h reached the neighbour reach's cap (hgrow x the largest h at each chunk's start)
+    np.testing.assert_array_equal(d5["h_clamped"], 0)
 
 
 def test_potential_energy_is_that_of_the_state(impact):
