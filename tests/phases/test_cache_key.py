@@ -157,6 +157,8 @@ def reference(tmp_path_factory):
     wd = str(tmp_path_factory.mktemp("stab_inputs"))
     mp = pytest.MonkeyPatch()
     mp.setattr(pyrotsph.engine.lmp, "new_lammps", FakeLammps)
+    # SPHRun hands the atoms to the C library's create_atoms; the stand-in only counts them
+    mp.setattr(pyrotsph.engine.sph_run, "create_atoms", lambda lmp, ids, *arrays: lmp.create_atoms(len(ids)))
     try:  # undo the stand-in whatever happens: later test files need the real LAMMPS
         base = scene_from_dict(BASE)
         yield wd, base, stabilisation_input(base, wd), os.path.basename(_cache_path(base)), mp

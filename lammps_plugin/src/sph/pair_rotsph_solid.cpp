@@ -66,7 +66,7 @@ template <int I> void PairRotSPHSolid::fill_table(LoopFn *t)
 {
   constexpr int BALS = (I >> 2) & 1, GRAD = (I >> 6) & 1, CORR = (I >> 7) & 1;
   if constexpr ((GRAD && !BALS) || (!GRAD && BALS && !CORR))
-    t[I] = &PairRotSPHSolid::loop_pairs<GRAD, CORR, (I & 1), (I >> 1) & 1, BALS, (I >> 3) & 1,
+    t[I] = &PairRotSPHSolid::loop_pairs<GRAD, 1, CORR, (I & 1), (I >> 1) & 1, BALS, (I >> 3) & 1,
                                         (I >> 4) & 1, (I >> 5) & 1>;
   else
     t[I] = nullptr;
@@ -282,104 +282,6 @@ template <int CORR, int BODY> void PairRotSPHSolid::zero_gradient_sums(int nall)
   }
 }
 
-// Pass 1 on its own, for Balsara's switch (the forces need the gradient first); without it
-// loop_pairs<GRAD = 1> does these sums in the force loop, in the same order, to the bit.
-template <int CORR, int BODY> PYROTSPH_HOT void PairRotSPHSolid::loop_gradient()
-{
-  double **x = atom->x, **v = atom->v;
-  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
-  const int nall = atom->nlocal + atom->nghost;
-  zero_gradient_sums<CORR, BODY>(nall);
-  const int inum = list->inum;
-  const int *ilist = list->ilist, *numneigh = list->numneigh;
-  int **firstneigh = list->firstneigh;
-  for (int ii = 0; ii < inum; ii++) {
-    const int i = ilist[ii];
-    const double xi = x[i][0], yi = x[i][1], zi = x[i][2];
-    const double vxi = v[i][0], vyi = v[i][1], vzi = v[i][2];
-    const double hi = h[i], voli = rmass[i] / rho[i];
-    const int shi = BODY ? shear[i] : 0;
-    double gi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, mi[6] = {0, 0, 0, 0, 0, 0};
-    const int *jlist = firstneigh[i];
-    const int jnum = numneigh[i];
-    // the sums of one pair: t = (v_i - v_j) (x) grad_i W, s = F r r (M_i += -V_j s)
-    auto terms = [&](int j, double &volj, double *t, double *s) -> bool {
-      const double dx = xi - x[j][0], dy = yi - x[j][1], dz = zi - x[j][2];
-      const double rsq = dx * dx + dy * dy + dz * dz;
-      const double hsum = hi + h[j];
-      if (rsq >= hsum * hsum) return false;
-      const double F = Kernel::grad_over_r(std::sqrt(rsq), 0.5 * hsum);
-      const double gx = F * dx, gy = F * dy, gz = F * dz;    // grad_i W_ij
-      volj = rmass[j] / rho[j];
-      const double dvx = vxi - v[j][0], dvy = vyi - v[j][1], dvz = vzi - v[j][2];
-      t[0] = dvx * gx; t[1] = dvx * gy; t[2] = dvx * gz;
-      t[3] = dvy * gx; t[4] = dvy * gy; t[5] = dvy * gz;
-      t[6] = dvz * gx; t[7] = dvz * gy; t[8] = dvz * gz;
-      if (CORR) {
-        s[0] = F * dx * dx; s[1] = F * dy * dy; s[2] = F * dz * dz;
-        s[3] = F * dx * dy; s[4] = F * dx * dz; s[5] = F * dy * dz;
-      }
-      return true;
-    };
-    if (BODY && shi < 0) {
-      // i carries no shear: every pair is left out (sums in registers, then to xsum)
-      for (int jj = 0; jj < jnum; jj++) {
-        const int j = jlist[jj] & NEIGHMASK;
-        double volj, t[9], s[6];
-        if (!terms(j, volj, t, s)) continue;
-        double *xj = xsum[j];
-        for (int k = 0; k < 9; k++) {
-          gi[k] -= volj * t[k];
-          xj[k] -= voli * t[k];
-        }
-        if (CORR)
-          for (int k = 0; k < 6; k++) {
-            mi[k] -= volj * s[k];
-            xj[9 + k] -= voli * s[k];
-          }
-      }
-      for (int k = 0; k < 9; k++) xsum[i][k] += gi[k];
-      if (CORR) for (int k = 0; k < 6; k++) xsum[i][9 + k] += mi[k];
-      continue;
-    }
-    for (int jj = 0; jj < jnum; jj++) {
-      const int j = jlist[jj] & NEIGHMASK;
-      double volj, t[9], s[6];
-      if (!terms(j, volj, t, s)) continue;
-      if (BODY && shear[j] != shi) {
-        // a left-out pair of a shear particle (another body, or j without shear): rare, in memory
-        double *xi15 = xsum[i], *xj = xsum[j];
-        for (int k = 0; k < 9; k++) {
-          xi15[k] -= volj * t[k];
-          xj[k] -= voli * t[k];
-        }
-        if (CORR)
-          for (int k = 0; k < 6; k++) {
-            xi15[9 + k] -= volj * s[k];
-            xj[9 + k] -= voli * s[k];
-          }
-        continue;
-      }
-      // G_i += V_j (v_j - v_i) (x) grad_i W ; G_j += V_i (v_i - v_j) (x) grad_j W  (same sign)
-      double *gj = gsum[j];
-      for (int k = 0; k < 9; k++) {
-        gi[k] -= volj * t[k];
-        gj[k] -= voli * t[k];
-      }
-      if (CORR) {
-        // M_i += V_j (x_j - x_i) (x) grad_i W = -V_j F r r  (symmetric)
-        double *mj = msum[j];
-        for (int k = 0; k < 6; k++) {
-          mi[k] -= volj * s[k];
-          mj[k] -= voli * s[k];
-        }
-      }
-    }
-    for (int k = 0; k < 9; k++) gsum[i][k] += gi[k];
-    if (CORR) for (int k = 0; k < 6; k++) msum[i][k] += mi[k];
-  }
-}
-
 // C = M^-1, or where M is near-singular the pseudo-inverse (pinv) or the identity (OpenSPH:
 // det M <= 0.01, Derivative.cpp).
 void PairRotSPHSolid::correction_inverse(const double *M, double *C) const
@@ -508,21 +410,22 @@ void PairRotSPHSolid::damage_rates()
   }
 }
 
-// The pair loop: accelerations from stress divergence, artificial viscosity and artificial
-// stress, and (COMPAT) the pair forces for the compatible energy. GRAD: the gradient sums of
-// loop_gradient too, from the same distance and kernel gradient, in the same order (to the bit):
-// the forces need no gradient, so one pass serves both unless Balsara's switch (BALS) needs the
-// gradient first. BODY: a pair that may not carry shear (see loop_gradient) gets the pressure
-// part of the force only.
-template <int GRAD, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
+// The pair loop. GRAD: the gradient sums (zero_gradient_sums). FORCES: accelerations from
+// stress divergence, artificial viscosity and artificial stress, and (COMPAT) the pair forces
+// for the compatible energy. The forces need no gradient, so one pass does both from the same
+// distance and kernel gradient; only Balsara's switch (BALS) needs the gradient first, and then
+// the loop runs twice, GRAD alone and FORCES alone, with the same sums in the same order.
+// BODY: a pair that may not carry shear gets the pressure part of the force only.
+template <int GRAD, int FORCES, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
 PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
 {
   static_assert(!(GRAD && BALS), "Balsara's switch needs the gradient before the forces");
+  static_assert(FORCES || !(STRENGTH || AV || BALS || ASTR || COMPAT), "force terms without forces");
   double **x = atom->x, **v = atom->v, **f = atom->f;
   const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
   const int nall = atom->nlocal + atom->nghost;
   if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
-  if (AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
+  if (FORCES && AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
@@ -606,6 +509,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
             }
         }
       }
+      if constexpr (!FORCES) continue;
       const double *qj = qstress[j];
       double T[6];
       if (BODY && (shi < 0 || shear[j] != shi)) {
@@ -657,10 +561,12 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         deav[j] += mi * w;
       }
     }
-    f[i][0] += mi * fxi;
-    f[i][1] += mi * fyi;
-    f[i][2] += mi * fzi;
-    if (AV && !COMPAT) deav[i] += dei;
+    if (FORCES) {
+      f[i][0] += mi * fxi;
+      f[i][1] += mi * fyi;
+      f[i][2] += mi * fzi;
+    }
+    if (FORCES && AV && !COMPAT) deav[i] += dei;
     if (GRAD) {
       double *gsi = (BODY && shi < 0) ? xsum[i] : gsum[i];
       double *msi = (BODY && shi < 0) ? xsum[i] + 9 : (CORR ? msum[i] : nullptr);
@@ -696,11 +602,11 @@ void PairRotSPHSolid::compute(int eflag, int vflag)
   if (balsara) {
     // the switch needs div v and curl v of every neighbour before the forces: two passes
     if (correction) {
-      if (body) loop_gradient<1, 1>();
-      else loop_gradient<1, 0>();
+      if (body) loop_pairs<1, 0, 1, 0, 0, 0, 0, 0, 1>();
+      else loop_pairs<1, 0, 1, 0, 0, 0, 0, 0, 0>();
     } else {
-      if (body) loop_gradient<0, 1>();
-      else loop_gradient<0, 0>();
+      if (body) loop_pairs<1, 0, 0, 0, 0, 0, 0, 0, 1>();
+      else loop_pairs<1, 0, 0, 0, 0, 0, 0, 0, 0>();
     }
     finish_gradient();
     comm_mode = COMM_BALSARA;

@@ -97,11 +97,10 @@ class PairRotSPHSolid : public Pair {
   void grow_scratch();
   void pointwise(int nall);
   template <int CORR, int BODY> void zero_gradient_sums(int nall);
-  template <int CORR, int BODY> void loop_gradient();
   void correction_inverse(const double *M, double *C) const;
   void finish_gradient();
   void damage_rates();    // per local particle: d(D^(1/3))/dt (only when fracture is active)
-  template <int GRAD, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
+  template <int GRAD, int FORCES, int CORR, int STRENGTH, int AV, int BALS, int ASTR, int COMPAT, int BODY>
   void loop_pairs();
   using LoopFn = void (PairRotSPHSolid::*)();
   template <int I> static void fill_table(LoopFn *t);
