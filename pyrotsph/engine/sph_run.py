@@ -21,6 +21,10 @@ STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass",
                 ("h", "radius"), ("rho", "d_rho"), ("e", "d_e"), ("S", "d2_S"), ("D", "d_D"),
                 ("p", "d_p"))
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
+#: the neighbour skin over the largest h: 0.2 took 5.8-6.2 s against 0.3's 6.2-7.0 s for the 10k
+#: default impact's SPH phase on 2 ranks (0.1: 6.6-6.7 s; 0.8 was 7 % slower than 0.3), and
+#: 29.9-32.2 s against 31.0-38.8 s at 50k (docs/performance.md)
+SKIN = 0.2
 
 
 def _comm():
@@ -59,7 +63,7 @@ class SPHRun:
         time [s], step: where a resumed run continues (the diagnostics' series goes on).
         restore: {LAMMPS per-atom name: values in p's order} set after the atoms are created
         (state that Particles does not carry, e.g. d_D13 of a checkpoint). skin [m]: the neighbour skin
-        (default 0.3 max h; a continued run keeps the phase's). log_append: continue the LAMMPS
+        (default SKIN x max h; a continued run keeps the phase's). log_append: continue the LAMMPS
         log of the phase rather than start it anew."""
         from .lmp import new_lammps
 
@@ -79,7 +83,7 @@ class SPHRun:
             self.lmp.command(f"log {path_arg(self.logfile, 'log')} append")
         fracture = phase == "fragmentation"
         restored = p.flaws is not None
-        self.skin = 0.3 * float(np.max(p.h)) if skin is None else float(skin)
+        self.skin = SKIN * float(np.max(p.h)) if skin is None else float(skin)
         self._collections = commands.size_collections(p.h)
         # the atoms through the library, not a data file: every value exact and no text to write
         # and parse after each chunk (on any number of ranks each keeps the atoms of its
