@@ -44,7 +44,7 @@ PLAN = {"default": {5000: [1234, 1235, 1236], 10000: [1234, 1235, 1236], 20000: 
 # the same scenes on fcc, the default lattice since 2026-12-24 (the rows above are on hcp)
 PLAN["default_fcc"] = {**{n: s for n, s in PLAN["default"].items() if n <= 20000},
                        50000: [1234, 1235], 100000: [1234, 1235], 200000: [1234, 1235]}
-PLAN["qstar_fcc"] = {**{n: s for n, s in PLAN["qstar"].items() if n <= 50000}, 100000: [1234, 1235]}
+PLAN["qstar_fcc"] = {**{n: s for n, s in PLAN["qstar"].items() if n <= 50000}, 100000: [1234, 1235], 200000: [1234]}
 CASES = ("default", "default_fcc", "qstar", "qstar_fcc")
 
 
