@@ -196,22 +196,26 @@ def resolution(n_target: int, table: dict | None = None) -> dict:
     return out
 
 
+def resolution_summary(c: dict) -> str:
+    """One case of :func:`resolution` as text: its name, one run's errors at the measured N and
+    the N that 10 % in M_LR needs (what ``pyrotsph check`` and the accuracy table print)."""
+    name = c["what"].split(" (")[0].removeprefix("the ")
+    obs = c["observables"]
+    lr = obs.get("M_LR") or next(iter(obs.values()))
+    if lr["beyond_study"]:
+        text = f"not measured at or beyond the study's finest N ({lr['reference_N'] // 1000}k)"
+    elif lr["error"] is None:
+        text = f"not measured below the study's coarsest N ({lr['coarsest_N'] // 1000}k)"
+    else:
+        text = ", ".join(f"{k} {100 * o['error']:.0f} %" for k, o in obs.items() if o["error"] is not None)
+        text += f" at {lr['at_N'] // 1000}k"
+    need = lr["needed"].get("0.1")
+    need = f"N >= {need // 1000}k" if need else f"more than {lr['checked_up_to_N'] // 1000}k"
+    return f"{name}: {text} (10 % in M_LR: {need})"
+
+
 def _resolution_lines(res: dict, n_target: int) -> list[str]:
-    lines = []
-    for case, c in res.items():
-        name = c["what"].split(" (")[0].removeprefix("the ")
-        obs = c["observables"]
-        lr = obs.get("M_LR") or next(iter(obs.values()))
-        if lr["beyond_study"]:
-            text = f"not measured at or beyond the study's finest N ({lr['reference_N'] // 1000}k)"
-        elif lr["error"] is None:
-            text = f"not measured below the study's coarsest N ({lr['coarsest_N'] // 1000}k)"
-        else:
-            text = ", ".join(f"{k} {100 * o['error']:.0f} %" for k, o in obs.items() if o["error"] is not None)
-            text += f" at {lr['at_N'] // 1000}k"
-        need = lr["needed"].get("0.1")
-        need = f"N >= {need // 1000}k" if need else f"more than {lr['checked_up_to_N'] // 1000}k"
-        lines.append(f"  resolution  {name}: {text} (10 % in M_LR: {need})")
+    lines = [f"  resolution  {resolution_summary(c)}" for c in res.values()]
     if lines:
         lines.insert(0, f"  resolution  one run's error at N = {n_target} as measured on two scenes "
                         "(docs/convergence.md, 'N needed'); for another scene a guide only")

@@ -229,9 +229,7 @@ def markdown(t: dict) -> str:
         out.append("")
         out.append("The resolution error at the reference's N, from the convergence study (docs/convergence.md, "
                    "'N needed'; measured on two scenes, for another a guide): "
-                   + "; ".join(f"{c['what'].split(' (')[0].removeprefix('the ')}: " + ", ".join(
-                       f"{k} {100 * o['error']:.0f} % at {o['at_N'] // 1000}k" if o["error"] is not None else f"{k} not measured"
-                       for k, o in c["observables"].items()) for c in res.values()) + ".")
+                   + "; ".join(preflight.resolution_summary(c) for c in res.values()) + ".")
     return "\n".join(out)
 
 
