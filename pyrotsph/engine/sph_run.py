@@ -111,7 +111,7 @@ class SPHRun:
             self.lmp.command(c)
         self._set_atoms(p, restore or {})  # arrays the pair style and fixes create (d_D13)
         self.need_setup = True
-        self.h_setup = float(np.max(p.h))
+        self._pe_removed = 0.0  # [J] of the particles removed since the gravity fix's last set-up
         self.escaped: list[dict] = []
         self._e0, self._warned = None, False  # first total energy of this run; warned once
 
@@ -160,16 +160,21 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
-        # each run sets hcap anew from the current max h: the collections must reach it
-        bounds = commands.size_collections(gather(self.lmp, "radius"))
-        if bounds != self._collections:
-            self._collections = bounds
-            self.lmp.command(commands.collections(bounds))
-        # always a full set-up (neighbour lists built anew); the phases also continue from their
-        # saved state after every chunk (checkpoint.continue_from), so a run resumed at a chunk
-        # boundary sums its neighbours in the same order as an uninterrupted run, on any number
-        # of ranks (bit-identical resumes); the cost is one neighbour build per chunk
-        self.lmp.command(f"run {integer(steps)} pre yes post no")
+        if self.need_setup:
+            # each set-up sets hcap anew from the current max h: the collections must reach it
+            bounds = commands.size_collections(gather(self.lmp, "radius"))
+            if bounds != self._collections:
+                self._collections = bounds
+                self.lmp.command(commands.collections(bounds))
+        # one set-up per instance (forces, neighbour lists, gravity, first time step), or after
+        # atoms were deleted: the phases continue from their saved state after every chunk in a
+        # new instance (checkpoint.continue_from), so a run resumed at a chunk boundary sums its
+        # neighbours in the same order as an uninterrupted run, on any number of ranks
+        # (bit-identical resumes). A second set-up of the same state would only repeat the
+        # first (at 10k, 55 ms: five steps' worth)
+        self.lmp.command(f"run {integer(steps)} pre {'yes' if self.need_setup else 'no'} post no")
+        if self.need_setup:
+            self._pe_removed = 0.0  # the set-up evaluated the gravity of the particles left
         self.need_setup = False
 
     def state(self, inertial=True) -> dict:
@@ -193,7 +198,8 @@ class SPHRun:
         the log when the total energy has moved by more than budgets.WARN_THRESHOLD of its first
         value in this run."""
         m, v, x = st["mass"], st["v"], st["x"]
-        pe = self.fix_scalar("gravity") if self.scene.numerics.gravity else 0.0
+        # the fix's energy is that of its last evaluation: less what particles removed since took
+        pe = self.fix_scalar("gravity") - self._pe_removed if self.scene.numerics.gravity else 0.0
         D = st["D"]
         row = {"time": self.time, "step": self.step, "dt": float(self.lmp.get_thermo("dt")),
                "kinetic_energy": budgets.kinetic_energy(m, v),
@@ -224,8 +230,9 @@ class SPHRun:
         """Record and delete particles farther than radius [m] from the target's centre of mass
         (they are ballistic ejecta; keeping them would blow up the neighbour bins). The record
         keeps their state and, as ``pe`` [J], the potential energy that leaves the live total
-        with them; the forces are evaluated again at once, so the next diagnostics row has the
-        live potential energy without them."""
+        with them (budgets.removal_potential, a direct sum): the diagnostics' live potential
+        energy is the gravity fix's last one less theirs until the next set-up evaluates the
+        field of the particles left (the phases continue in a new instance after every chunk)."""
         tgt = st["type"] == 1
         m = st["mass"]
         com = (m[tgt, None] * st["x"][tgt]).sum(0) / m[tgt].sum()
@@ -243,11 +250,8 @@ class SPHRun:
             self.lmp.command("group far id " + " ".join(integer(i) for i in ids[k:k + 200]))
         self.lmp.command("delete_atoms group far compress no")
         self.lmp.command("group far delete")
-        # the gravity energy of the diagnostics must be that of the particles left: evaluate it
-        # now, in one set-up (the next chunk still re-does its set-up on the same state: same
-        # trajectory)
-        self.need_setup = True
-        self.advance(0)  # forces and gravity energy of the live set (the next chunk's set-up)
+        self.need_setup = True  # forces and lists of the particles left
+        self._pe_removed += float(rec["pe"].sum())
         return int(far.sum())
 
     def close(self):

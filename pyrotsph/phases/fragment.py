@@ -202,19 +202,22 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
     _log(physics_summary(scene, "fragmentation"))
     R = 0.5 * scene.target.diameter
+    T = scene.numerics.end_time
+    snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
     if start is None:  # the target and the impactor at t = 0
         parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
         run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=3.0 * R)
         t0, snap_next = 0.0, 0
-        run.advance(0)  # set-up: forces, derivatives, gravity energy and the first time step
+        # set-up: forces, derivatives, gravity energy and the first time step, which already
+        # lands on the first chunk's end (_chunk), as the set-up of a chunk's own run would
+        run.advance(0, until=float(snap_times[1]) if len(snap_times) > 1 else T)
         st = run.state()
     else:
         _log(f"resuming from the checkpoint at t = {start.time:.4g} s (step {start.step})")
         run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
     res = _open_results(scene, results, start, t0, comm)
-    T = scene.numerics.end_time
     ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
-                fresh=start is None, t0=t0, far=6.0 * R, snap_times=np.linspace(0.0, T, scene.output.snapshots + 1),
+                fresh=start is None, t0=t0, far=6.0 * R, snap_times=snap_times,
                 snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
@@ -289,8 +292,6 @@ def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
         st = run.state()
     ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
     _snapshot(ph, st)
-    if float(np.max(st["h"])) > 1.8 * run.h_setup:  # let the pair style widen its reach
-        run.need_setup, run.h_setup = True, float(np.max(st["h"]))
     ph.bar.update(min(t, T) - min(ph.t_prev, T))
     ph.bar.set_postfix(step=run.step, dt=f"{ph.rows[-1]['dt']:.2e}")
     ph.t_prev = t

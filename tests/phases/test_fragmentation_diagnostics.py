@@ -14,8 +14,10 @@ at 1 s (rows every 0.1 s at most: at 5.8 R it stays, at 6.3 R it is removed). Ev
   of solid SPH are not central; with strength off 1e-5); without the removed particle's share
   the budget is off by 217 %.
 * The potential energy of the row written right after a removal was that of the last gravity
-  evaluation, with the removed particle (2.1e-4 off here, the tree's error is 3e-5): fixed in
-  SPHRun.remove_far.
+  evaluation, with the removed particle (2.1e-4 off here, the tree's error is 3e-5). The row
+  now has the fix's energy less the removed particles' shares (budgets.removal_potential,
+  SPHRun.remove_far); it used to evaluate the forces again in a set-up of their own. Measured:
+  every row within 5.3e-5 of the direct sum (4.0e-5 with that set-up), under the bound of 1e-4.
 """
 import numpy as np
 import pytest
@@ -54,7 +56,7 @@ def impact(tmp_path_factory):
         ej = Particles(x=[[2.9 * R, 0.0, 0.0]], m=m_ej, h=float(imp.h.mean()), rho=2700.0, v=[V_EJ], type=2)
         return Particles.concat([imp, ej])
 
-    rows = []  # (the diagnostics row, the state it was computed from, compute rotsph/gravpe)
+    rows = []  # (the diagnostics row, the state it was computed from, compute rotsph/gravpe less removals)
     orig_diag = SPHRun.diagnostics
 
     with_compute = []  # the LAMMPS instances given the compute (a phase continues in a new one per chunk)
@@ -65,7 +67,7 @@ def impact(tmp_path_factory):
             with_compute.append(self.lmp)
         row = orig_diag(self, st, wall)
         rows.append((row, {k: np.copy(st[k]) for k in ("id", "x", "v", "mass", "h")},
-                     float(self.lmp.extract_compute("test_gpe", 0, 0))))
+                     float(self.lmp.extract_compute("test_gpe", 0, 0)) - self._pe_removed))
         return row
 
     mp.setattr(fragment, "impactor_particles", with_ejecta)
@@ -121,7 +123,8 @@ def test_potential_energy_is_that_of_the_state(impact):
     scene, res, rows = impact
     errs = []
     for row, st, gpe in rows:
-        assert row["potential_energy"] == gpe  # compute rotsph/gravpe reports the fix's energy
+        # compute rotsph/gravpe reports the fix's energy; the row has it less the removed shares
+        assert row["potential_energy"] == gpe
         ref = direct_pe(st["x"], st["mass"], st["h"])
         errs.append(row["potential_energy"] / ref - 1)
     errs = np.array(errs)

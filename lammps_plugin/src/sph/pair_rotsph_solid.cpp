@@ -435,7 +435,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     size_t npairs = 0;
     for (int ii = 0; ii < inum; ii++) npairs += numneigh[ilist[ii]];
     fpair_keep.resize(npairs);
-    fpair_store.clear();
+    fpair_store.rewind();
   }
   size_t ip = 0;
   const double alpha = av_alpha, beta = av_beta, eps_n = as_n;
@@ -552,9 +552,10 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       f[j][2] -= mimj * az;
       if (COMPAT) {
         fpair_keep[ip] = 1;
-        fpair_store.push_back(mimj * ax);
-        fpair_store.push_back(mimj * ay);
-        fpair_store.push_back(mimj * az);
+        double *fp = fpair_store.push();
+        fp[0] = mimj * ax;
+        fp[1] = mimj * ay;
+        fp[2] = mimj * az;
       } else if (AV && pi_ij != 0.0) {
         const double w = 0.5 * pi_ij * (dvx * gx + dvy * gy + dvz * gz);
         dei += mj * w;
@@ -638,7 +639,8 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   const int inum = list->inum;
   const int *ilist = list->ilist, *numneigh = list->numneigh;
   int **firstneigh = list->firstneigh;
-  size_t ip = 0, kp = 0;
+  size_t ip = 0;
+  PyroSPH::PairForces::Reader forces(fpair_store);
   for (int ii = 0; ii < inum; ii++) {
     const int i = ilist[ii];
     const int *jlist = firstneigh[i];
@@ -646,7 +648,7 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
     for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
       if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
       const int j = jlist[jj] & NEIGHMASK;
-      const double *fp = &fpair_store[3 * kp++];
+      const double *fp = forces.next();
       const double w = 0.5 * dtk *
           (fp[0] * (vbar[i][0] - vbar[j][0]) + fp[1] * (vbar[i][1] - vbar[j][1]) +
            fp[2] * (vbar[i][2] - vbar[j][2]));
@@ -714,5 +716,5 @@ double PairRotSPHSolid::memory_usage()
   const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
       ((t & 8) ? 1 : 0) + ((t & 16) ? 3 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
-      fpair_store.capacity() * sizeof(double) + fpair_keep.capacity();
+      fpair_store.bytes() + fpair_keep.capacity();
 }

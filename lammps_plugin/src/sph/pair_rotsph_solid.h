@@ -10,6 +10,7 @@
 #define PYROTSPH_PAIR_ROTSPH_SOLID_H
 
 #include "material.h"
+#include "pair_forces.h"
 #include "pair.h"
 #include "state.h"
 
@@ -81,7 +82,7 @@ class PairRotSPHSolid : public Pair {
   double **xsum = nullptr;
 
   // compatible energy: pairwise forces of the last evaluation, in neighbour-list order
-  std::vector<double> fpair_store;    // compatible energy: forces of the pairs within reach
+  PyroSPH::PairForces fpair_store;    // compatible energy: forces of the pairs within reach
   std::vector<unsigned char> fpair_keep;    // per list entry: 1 if within reach (its force stored)
 
   int comm_mode = 0;
