@@ -2,7 +2,8 @@
 // baseline the plugin is built for; the dynamic loader picks the one the CPU can run (GCC's
 // target_clones, an ifunc), so one build runs everywhere and fast where it can. The two differ
 // by round-off (fused multiply-adds): a run is reproducible on one kind of CPU, not across kinds.
-// Measured: the 10k default impact's SPH phase 8.1-8.6 s -> 7.3 s on 2 ranks (docs/performance.md).
+// Measured: the 10k default impact's SPH phase 8.1-8.6 s -> 7.3 s on 2 ranks (docs/performance.md);
+// the gravity tree walk of its set-ups 21-27 ms -> 18-24 ms per evaluation (10k, 2 ranks).
 #ifndef PYROTSPH_HOT_H
 #define PYROTSPH_HOT_H
 

@@ -1,5 +1,6 @@
 // pyrotsph: Barnes-Hut octree gravity (see gravity_tree.h for the formulas and docs/fix_rotsph_gravity.md).
 #include "gravity_tree.h"
+#include "hot.h"
 
 #include "kernel.h"
 
@@ -307,7 +308,7 @@ void GravityTree::moments(WalkNode &nd, Moments &mo, double side) const
 
 // One target: stackless depth-first walk.
 template <int ORDER, int SOFT>
-void GravityTree::walk(double x, double y, double z, double ht, int skip, int start, int end, double acc[3],
+PYROTSPH_HOT void GravityTree::walk(double x, double y, double z, double ht, int skip, int start, int end, double acc[3],
                        double *pot, long long &nn, long long &np) const
 {
   double ax = 0, ay = 0, az = 0, ph = 0;
@@ -413,7 +414,7 @@ void GravityTree::field(const double xt[3], double ht, int skip, double acc[3], 
 
 // Sort the cells of the subtrees in xin for a target box b (see gravity_tree.h): accepted by all
 // (lm_), leaves opened by all (lp_), undecided (lx_), at this depth of the target walk.
-void GravityTree::classify(const Box &g, const std::vector<int> &xin, int depth)
+PYROTSPH_HOT void GravityTree::classify(const Box &g, const std::vector<int> &xin, int depth)
 {
   std::vector<int> &lm = lm_[depth], &lp = lp_[depth], &lx = lx_[depth];
   lm.clear();
@@ -544,7 +545,7 @@ namespace {
 
 // Target cell tn holds the targets t0..t1-1 (tree order); xin: cells still undecided for them.
 template <int ORDER, int SOFT>
-void GravityTree::descend(int tn, int t0, int t1, const std::vector<int> &xin, int depth)
+PYROTSPH_HOT void GravityTree::descend(int tn, int t0, int t1, const std::vector<int> &xin, int depth)
 {
   if (t0 >= t1) return;
   classify(boxes_[tn], xin, depth);
