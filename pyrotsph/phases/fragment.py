@@ -284,15 +284,14 @@ def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
         _snapshot(ph, st)
     # stop chunks at the next snapshot time and at the end (within one step)
     t_next = min(T, ph.snap_times[ph.snap_next]) if ph.snap_next < len(ph.snap_times) else T
-    if run.need_setup:  # the instance's one set-up: forces and the first time step
-        run.advance(0, until=t_next)
-    # a remainder of up to half a chunk more is run in this chunk: a short chunk of its own would
-    # carry a whole instance's set-up (at 10k, 60 ms: the last 18 steps of the default SPH phase
-    # cost 1.2-1.5x the phase's average per particle-step). From the set-up's time step, so a
-    # resumed run decides the same
-    dt = float(run.lmp.get_thermo("dt"))
-    steps = 2 * CHUNK_STEPS if t_next - run.time <= 1.5 * CHUNK_STEPS * dt else CHUNK_STEPS
-    run.advance(steps, until=t_next)
+    run.advance(CHUNK_STEPS, until=t_next)
+    # a remainder of up to half a chunk (at the time step the run goes on with) is run in the same
+    # instance: as a chunk of its own it would carry a whole instance's set-up (at 10k, 60 ms: the
+    # last 18 steps of the default SPH phase cost 1.2-1.5x the phase's average per particle-step).
+    # Decided from the state, so a resumed run decides the same
+    left = t_next - run.time
+    if left > 1e-12 * T and left <= 0.5 * CHUNK_STEPS * float(run.lmp.get_thermo("dt")):
+        run.advance(CHUNK_STEPS, until=t_next)
     t = run.time
     st = run.state()
     nrem = run.remove_far(st, ph.far)
