@@ -26,6 +26,17 @@ RESULTS = os.path.join(HERE, "results", "scaling.json")
 PY = sys.executable
 
 
+def lammps_memory(logfile):
+    """LAMMPS's own count of its memory per rank, min/avg/max [bytes], from the last "Per MPI rank
+    memory allocation" line of a log (it prints Mbytes of 2^20 bytes); None without one."""
+    mem = None
+    with open(logfile) as f:
+        for line in f:
+            if line.startswith("Per MPI rank memory allocation"):
+                mem = [float(x) * 2**20 for x in line.split("=")[1].split("Mbytes")[0].split("|")]
+    return mem
+
+
 def _worker(n, steps, out, result):
     import resource
 
@@ -59,11 +70,7 @@ def _worker(n, steps, out, result):
     run.advance(steps)
     t3 = time.perf_counter()
     g = [run.lmp.extract_fix("gravity", 0, 1, k) for k in range(7)]
-    mem = None
-    with open(run.logfile if comm.rank == 0 else os.devnull) as f:
-        for line in f if comm.rank == 0 else []:
-            if line.startswith("Per MPI rank memory allocation"):
-                mem = [float(x) * 2**20 for x in line.split("=")[1].split("Mbytes")[0].split("|")]
+    mem = lammps_memory(run.logfile) if comm.rank == 0 else None
     steps_done = run.step
     run.close()
     rss = comm.allgather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)

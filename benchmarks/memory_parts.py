@@ -41,6 +41,7 @@ def _worker(case, n, seed, variant, result):
 
     sys.path.insert(0, HERE)
     import convergence as cv
+    from bench_scaling import lammps_memory
     from pyrotsph.engine.checkpoint import Checkpoint, continue_from
     from pyrotsph.engine.lmp import new_lammps
     from pyrotsph.scene import scene_from_dict
@@ -66,12 +67,7 @@ def _worker(case, n, seed, variant, result):
     run.advance(20)
     after_steps = _rss() - base
     atoms = [run.lmp.extract_global(k) for k in ("nlocal", "nghost", "nmax")]
-    count = None
-    if comm.rank == 0:
-        with open(run.logfile) as f:
-            for line in f:
-                if line.startswith("Per MPI rank memory allocation"):
-                    count = [float(x) * 2**20 for x in line.split("=")[1].split("Mbytes")[0].split("|")]
+    count = lammps_memory(run.logfile) if comm.rank == 0 else None
     run.close()
     rows = comm.gather(dict(rss_after_setup_bytes=after_setup, rss_after_20_steps_bytes=after_steps,
                             nlocal=atoms[0], nghost=atoms[1], nmax=atoms[2]), root=0)
