@@ -53,12 +53,20 @@ def removal_potential(x_rem, m_rem, x_live, m_live, soft=None, G=G_SI) -> np.nda
                    (x_rem, 0.5 * m_rem)):
         if not len(src):
             continue
-        for k in range(0, len(m_rem), 64):
-            d = np.linalg.norm(x_rem[k:k + 64, None] - src[None], axis=2)
-            d = np.maximum(d, soft[k:k + 64, None])
-            with np.errstate(divide="ignore"):
-                inv = np.where(d > 0, 1.0 / d, 0.0)  # a particle and itself: no pair
-            out[k:k + 64] += inv @ w
+        # b removed particles at a time against all sources, in two (b, n) arrays of at most 8 MB
+        # worked in place (a (64, n, 3) difference and its four (64, n) follow-ups were up to
+        # 180 MB on every rank at 50k live particles)
+        b = max(1, min(64, 1_000_000 // len(src)))
+        for k in range(0, len(m_rem), b):
+            d = np.zeros((len(x_rem[k:k + b]), len(src)))
+            for c in range(3):  # |x_i - x_j|^2 summed as norm() sums it: x, then y, then z
+                t = x_rem[k:k + b, c, None] - src[None, :, c]
+                t *= t
+                d += t
+            np.sqrt(d, out=d)
+            np.maximum(d, soft[k:k + b, None], out=d)
+            np.divide(1.0, d, out=d, where=d > 0)  # a particle and itself (d = 0): no pair
+            out[k:k + b] += d @ w
     return -G * m_rem * out
 
 

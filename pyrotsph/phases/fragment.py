@@ -172,6 +172,7 @@ class _Phase:
     bar: object
     t_wall0: float
     rows: list = dataclasses.field(default_factory=list)  # diagnostics not yet in the results file
+    st: dict | None = None  # the state at the last chunk's end (run.state(); None during a chunk's run)
     t_prev: float = 0.0
     t_ckpt: float = 0.0  # wall clock of the last checkpoint
 
@@ -221,12 +222,10 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
                 snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
-    while True:
-        st, done = _chunk(ph, st)
-        if done:
-            break
-        _restart_point(ph, st)
-    return _finish(ph, st, results)
+    ph.st, st = st, None  # the loop keeps one state, in ph (a chunk drops it before its run)
+    while not _chunk(ph):
+        _restart_point(ph, ph.st)
+    return _finish(ph, ph.st, results)
 
 
 def _usable_checkpoint(ckpt, key, results, resume, comm):
@@ -275,13 +274,16 @@ def _open_results(scene: Scene, results, start, t0, comm):
     return res
 
 
-def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
+def _chunk(ph: _Phase) -> bool:
     """One chunk up to the next snapshot time (or the end): far particles out, diagnostics,
-    snapshots; returns (state, whether the phase is done)."""
+    snapshots; ph.st becomes the state at its end. Returns whether the phase is done."""
     run, T = ph.run, ph.T
     if ph.t_prev == ph.t0 and ph.fresh:
-        ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
-        _snapshot(ph, st)
+        ph.rows.append(run.diagnostics(ph.st, time.perf_counter() - ph.t_wall0))
+        _snapshot(ph, ph.st)
+    # the last state is not needed any more: not held beside the next one while it is gathered
+    # (at 50k, 9 MB per rank of each peak)
+    ph.st = None
     # stop chunks at the next snapshot time and at the end (within one step)
     t_next = min(T, ph.snap_times[ph.snap_next]) if ph.snap_next < len(ph.snap_times) else T
     run.advance(CHUNK_STEPS, until=t_next)
@@ -294,9 +296,10 @@ def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
         run.advance(CHUNK_STEPS, until=t_next)
     t = run.time
     st = run.state()
-    nrem = run.remove_far(st, ph.far)
-    if nrem:
-        st = run.state()
+    if run.remove_far(st, ph.far):  # the particles left, as a new gather would give them
+        keep = ~np.isin(st["id"], run.escaped[-1]["id"])
+        for k in st:  # one array at a time: never two whole states at once
+            st[k] = st[k][keep]
     ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
     _snapshot(ph, st)
     ph.bar.update(min(t, T) - min(ph.t_prev, T))
@@ -306,7 +309,8 @@ def _chunk(ph: _Phase, st: dict) -> tuple[dict, bool]:
     if ph.comm.rank == 0 and (done or len(ph.rows) >= 50):
         ph.res.add_diagnostics(ph.rows)
         ph.rows = []
-    return st, done
+    ph.st = st
+    return done
 
 
 def _snapshot(ph: _Phase, st: dict):
