@@ -162,6 +162,7 @@ def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> 
             t_ckpt = time.perf_counter()
         run.close()
         run = _continued(scene, ck, run.workdir)
+        ck = None  # not held beside the next chunk's state while it is gathered
     bar.close()
     return run, t, measure
 
