@@ -58,7 +58,7 @@ def removal_potential(x_rem, m_rem, x_live, m_live, soft=None, G=G_SI) -> np.nda
         # 180 MB on every rank at 50k live particles)
         b = max(1, min(64, 1_000_000 // len(src)))
         for k in range(0, len(m_rem), b):
-            d = np.zeros((len(x_rem[k:k + b]), len(src)))
+            d = np.zeros((min(b, len(x_rem) - k), len(src)))
             for c in range(3):  # |x_i - x_j|^2 summed as norm() sums it: x, then y, then z
                 t = x_rem[k:k + b, c, None] - src[None, :, c]
                 t *= t

@@ -232,7 +232,9 @@ class SPHRun:
         keeps their state and, as ``pe`` [J], the potential energy that leaves the live total
         with them (budgets.removal_potential, a direct sum): the diagnostics' live potential
         energy is the gravity fix's last one less theirs until the next set-up evaluates the
-        field of the particles left (the phases continue in a new instance after every chunk)."""
+        field of the particles left (the phases continue in a new instance after every chunk).
+        They are also taken out of st, in place and one array at a time: st is then the state a
+        new gather would give (delete_atoms changes nothing else), without two at once."""
         tgt = st["type"] == 1
         m = st["mass"]
         com = (m[tgt, None] * st["x"][tgt]).sum(0) / m[tgt].sum()
@@ -252,6 +254,8 @@ class SPHRun:
         self.lmp.command("group far delete")
         self.need_setup = True  # forces and lists of the particles left
         self._pe_removed += float(rec["pe"].sum())
+        for k in st:
+            st[k] = st[k][~far]
         return int(far.sum())
 
     def close(self):

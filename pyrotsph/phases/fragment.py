@@ -296,10 +296,7 @@ def _chunk(ph: _Phase) -> bool:
         run.advance(CHUNK_STEPS, until=t_next)
     t = run.time
     st = run.state()
-    if run.remove_far(st, ph.far):  # the particles left, as a new gather would give them
-        keep = ~np.isin(st["id"], run.escaped[-1]["id"])
-        for k in st:  # one array at a time: never two whole states at once
-            st[k] = st[k][keep]
+    run.remove_far(st, ph.far)  # st: the particles left
     ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
     _snapshot(ph, st)
     ph.bar.update(min(t, T) - min(ph.t_prev, T))

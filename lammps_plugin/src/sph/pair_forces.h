@@ -20,7 +20,6 @@ class PairForces {
   {
     blk_ = 0;
     w_ = wend_ = nullptr;
-    npairs_ = 0;
   }
   // room for the next pair's 3 force components, in order
   double *push()
@@ -28,10 +27,8 @@ class PairForces {
     if (w_ == wend_) next_block();
     double *p = w_;
     w_ += 3;
-    npairs_++;
     return p;
   }
-  std::size_t pairs() const { return npairs_; }
   std::size_t bytes() const { return blocks_.size() * BLOCK * 3 * sizeof(double); }
 
   // reads the pairs back in the order they were pushed
@@ -63,7 +60,7 @@ class PairForces {
     wend_ = w_ + 3 * BLOCK;
   }
   std::vector<std::unique_ptr<double[]>> blocks_;
-  std::size_t blk_ = 0, npairs_ = 0;
+  std::size_t blk_ = 0;
   double *w_ = nullptr, *wend_ = nullptr;
 };
 
