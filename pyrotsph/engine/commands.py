@@ -13,6 +13,10 @@ from ..scene import MATERIAL_KEYS, Scene
 
 # spatial decomposition by atom counts (a cheap start-of-run balance: each chunk is a new run)
 BALANCE = "balance 1.02 shift xyz 20 1.01"
+# pair_style rotsph/solid list: "own", the pair style's own pair list (pair_list.h: LAMMPS keeps
+# none, and the neighbour settings need no size collections); "lammps", LAMMPS's size list with
+# `neighbor multi` collections (the same pairs in another order: kept to compare against)
+PAIR_LIST = "own"
 # pair_style rotsph/solid hgrow: its neighbour list serves h up to HGROW * max(h at run start)
 HGROW = 2.0
 
@@ -114,7 +118,7 @@ def pair_style(scene: Scene, *, fracture: bool) -> str:
     w += ["balsara", "yes" if n.balsara else "no"]
     w += ["astress", num(n.astress, "numerics.astress"), "4"] if n.astress > 0 else ["astress off"]
     w += ["correction", "yes" if n.correction else "no", "strength", "yes" if n.strength else "no"]
-    w += ["hgrow", num(HGROW, "hgrow")]
+    w += ["hgrow", num(HGROW, "hgrow"), "list", word(PAIR_LIST, "pair list")]
     w += ["fracture", "yes" if (fracture and n.fracture) else "no"]
     w += ["energy", word(n.energy, "numerics.energy")]
     w += ["shear_pairs", word(n.shear_pairs, "numerics.shear_pairs"), "damage_h", word(n.damage_h, "numerics.damage_h"),

@@ -84,7 +84,8 @@ class SPHRun:
         fracture = phase == "fragmentation"
         restored = p.flaws is not None
         self.skin = SKIN * float(np.max(p.h)) if skin is None else float(skin)
-        self._collections = commands.size_collections(p.h)
+        # LAMMPS's own size list needs its size collections; the pair style's list none
+        self._collections = commands.size_collections(p.h) if commands.PAIR_LIST == "lammps" else None
         # the atoms through the library, not a data file: every value exact and no text to write
         # and parse after each chunk (on any number of ranks each keeps the atoms of its
         # sub-domain in the given order, as read_data does)
@@ -160,7 +161,7 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
-        if self.need_setup:
+        if self.need_setup and self._collections is not None:
             # each set-up sets hcap anew from the current max h: the collections must reach it
             bounds = commands.size_collections(gather(self.lmp, "radius"))
             if bounds != self._collections:

@@ -258,26 +258,39 @@ def test_size_collections_cover_every_h_the_run_allows():
     assert commands.size_collections(np.full(10, 1.0)) == pytest.approx([2.2, 3.3, 4.0], rel=1e-8)
 
 
-def test_size_collections_change_only_the_order_of_sums(stabilized, tmp_path, monkeypatch):
-    """`neighbor multi` finds the same pairs as one bin grid: the impact agrees to round-off."""
+def test_pair_lists_change_only_the_order_of_sums(stabilized, tmp_path, monkeypatch):
+    """The pair style's own list (pair_list.h), LAMMPS's `neighbor multi` size list and its one
+    bin grid hold the same pairs: the impact agrees to round-off."""
     from dataclasses import replace
 
     from pyrotsph.engine import commands
 
     tmp, scene, p, info = stabilized
     finals = {}
-    for mode in ("multi", "bin"):
+    for mode in ("own", "multi", "bin"):
+        if mode != "own":
+            monkeypatch.setattr(commands, "PAIR_LIST", "lammps")
         if mode == "bin":
             monkeypatch.setattr(commands, "size_collections", lambda h, **kw: None)
         sc = replace(scene, output=replace(scene.output, dir=str(tmp_path / mode)))
         res = run_fragmentation(sc, progress=False, resume=False)
         with open(os.path.join(sc.output.dir, "fragmentation.log")) as fh:
-            assert f"half/size/{mode}/atomonly/newtoff" in fh.read()
+            log = fh.read()
+        if mode == "own":
+            assert " list own " in log and "half/size/" not in log    # LAMMPS builds no list
+        else:
+            assert f"half/size/{mode}/atomonly/newtoff" in log
         finals[mode] = read_snapshot(res.results_file, 2)
-    a, b = finals["multi"], finals["bin"]
-    ia, ib = np.argsort(a["id"]), np.argsort(b["id"])
+    a = finals["own"]
+    ia = np.argsort(a["id"])
     scale = np.abs(a["v"]).max()
-    # measured: 4.6e-15 of the largest speed and 2.7e-16 D in position after 1 s of impact
-    # (summation order only); 100x that
-    assert np.abs(a["v"][ia] - b["v"][ib]).max() < 5e-13 * scale
-    assert np.abs(a["x"][ia] - b["x"][ib]).max() < 3e-14 * scene.target.diameter
+    for mode in ("multi", "bin"):
+        b = finals[mode]
+        ib = np.argsort(b["id"])
+        dv = np.abs(a["v"][ia] - b["v"][ib]).max() / scale
+        dx = np.abs(a["x"][ia] - b["x"][ib]).max() / scene.target.diameter
+        print(f"own against {mode}: speeds {dv:.2e} of the largest, positions {dx:.2e} D")
+        # measured (1 s of impact, summation order only): multi against bin 4.6e-15 and 2.7e-16;
+        # 100x that
+        assert dv < 5e-13
+        assert dx < 3e-14

@@ -147,7 +147,15 @@ void PairRotSPHSolid::init_style()
 
   // Size list (pairs within h_i + h_j + skin), newton off: pairs with ghosts are computed on
   // both ranks, so nothing needs reverse communication and 1 and 2 ranks do the same sums.
-  neighbor->add_request(this, NeighConst::REQ_SIZE | NeighConst::REQ_NEWTON_OFF);
+  // With the own list (pair_list.h) LAMMPS keeps none: it still exchanges atoms and makes
+  // ghosts at every rebuild (fix rotsph/integrate decides when), and compute() lists the pairs.
+  if (!own_list) neighbor->add_request(this, NeighConst::REQ_SIZE | NeighConst::REQ_NEWTON_OFF);
+}
+
+PairRotSPHSolid::Pairs PairRotSPHSolid::pairs() const
+{
+  if (own_list) return {plist.inum(), plist.ilist(), plist.numneigh(), plist.firstneigh()};
+  return {list->inum, list->ilist, list->numneigh, list->firstneigh};
 }
 
 // Neighbour reach: the list's bins are fixed at run start, so it must cover h growth during the
@@ -426,9 +434,10 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   const int nall = atom->nlocal + atom->nghost;
   if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
   if (FORCES && AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
-  const int inum = list->inum;
-  const int *ilist = list->ilist, *numneigh = list->numneigh;
-  int **firstneigh = list->firstneigh;
+  const Pairs pl = pairs();
+  const int inum = pl.inum;
+  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
+  int *const *firstneigh = pl.firstneigh;
   // compatible energy: the pair forces of the pairs within reach, in list order (a third of the
   // list entries are skin pairs: one byte each says which), for compatible_kick's pair work
   if (COMPAT) {
@@ -595,6 +604,10 @@ void PairRotSPHSolid::compute(int eflag, int vflag)
   comm_mode = COMM_STATE;
   comm->forward_comm(this);
   const int nall = nlocal + atom->nghost;
+  // the own pair list, at every LAMMPS rebuild (atoms exchanged, ghosts new: ago 0), from the
+  // positions and h of that build, as the integrator's rebuild test assumes
+  if (own_list && (neighbor->ago == 0 || plist.nall() != nall))
+    plist.build(nlocal, nall, atom->x, atom->radius, neighbor->skin);
   pointwise(nall);
 
   const bool body = shear_body && strength;
@@ -636,9 +649,10 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   comm_mode = COMM_VBAR;
   comm->forward_comm(this);
   const double *rmass = atom->rmass;
-  const int inum = list->inum;
-  const int *ilist = list->ilist, *numneigh = list->numneigh;
-  int **firstneigh = list->firstneigh;
+  const Pairs pl = pairs();
+  const int inum = pl.inum;
+  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
+  int *const *firstneigh = pl.firstneigh;
   size_t ip = 0;
   PyroSPH::PairForces::Reader forces(fpair_store);
   for (int ii = 0; ii < inum; ii++) {
@@ -716,5 +730,5 @@ double PairRotSPHSolid::memory_usage()
   const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
       ((t & 8) ? 1 : 0) + ((t & 16) ? 3 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
-      fpair_store.bytes() + fpair_keep.capacity();
+      fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);
 }

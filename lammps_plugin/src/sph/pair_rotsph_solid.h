@@ -11,6 +11,7 @@
 
 #include "material.h"
 #include "pair_forces.h"
+#include "pair_list.h"
 #include "pair.h"
 #include "state.h"
 
@@ -58,6 +59,16 @@ class PairRotSPHSolid : public Pair {
   double hgrow = 2.0;    // neighbour reach = 2 * hgrow * max(h) at run start
   double hcap = 0.0;     // largest h the neighbour list can serve in this run [m]
   double pinv_tol = 1e-3;
+  // list own|lammps: the pair list of pair_list.h (default), or LAMMPS's size list (the same
+  // pairs, in another order; kept to compare against)
+  bool own_list = true;
+  PyroSPH::PairList plist;
+  struct Pairs {
+    int inum;
+    const int *ilist, *numneigh;
+    int *const *firstneigh;
+  };
+  Pairs pairs() const;
   // fracture (Benz & Asphaug, fracture.h): keyword `fracture yes|no`; active when on and flaws
   // exist (fix rotsph/flaws). Per type: Young's modulus and crack speed (0 = not brittle).
   bool fracture = true, fracture_active = false;

@@ -119,14 +119,20 @@ bool PairRotSPHSolid::scheme_keyword(int narg, char **arg, int &i)
   return true;
 }
 
-// The numerical constants (h growth of the neighbour reach, pseudo-inverse tolerance); false: not
-// one of them.
+// The numerical constants (h growth of the neighbour reach, pseudo-inverse tolerance) and the
+// pair list's builder; false: not one of them.
 bool PairRotSPHSolid::numerics_keyword(int narg, char **arg, int &i)
 {
   const std::string k = arg[i];
   if (k == "hgrow") {
     hgrow = num(lmp, narg, arg, i, "hgrow");
     if (hgrow < 1.0) error->all(FLERR, "pair_style rotsph/solid: hgrow must be >= 1, got {}", hgrow);
+  } else if (k == "list") {
+    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'list' is missing its value");
+    const std::string v = arg[++i];
+    if (v == "own") own_list = true;
+    else if (v == "lammps") own_list = false;
+    else error->all(FLERR, "pair_style rotsph/solid: unknown list '{}' (own, lammps)", v);
   } else if (k == "pinv_tol") {
     pinv_tol = num(lmp, narg, arg, i, "pinv_tol");
     if (pinv_tol <= 0.0 || pinv_tol >= 1.0) error->all(FLERR, "pair_style rotsph/solid: pinv_tol must be in (0,1), got {}", pinv_tol);
