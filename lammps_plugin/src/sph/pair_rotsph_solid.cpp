@@ -158,8 +158,9 @@ PairRotSPHSolid::Pairs PairRotSPHSolid::pairs() const
   return {list->inum, list->ilist, list->numneigh, list->firstneigh};
 }
 
-// Neighbour reach: the list's bins are fixed at run start, so it must cover h growth during the
-// run. hcap = hgrow * max(h) is the largest h the integrator allows in this run.
+// Neighbour reach: the ghost cutoff (and LAMMPS's bins, with `list lammps`) is fixed at run
+// start, so it must cover h growth during the run. hcap = hgrow * max(h) is the largest h the
+// integrator allows in this run.
 double PairRotSPHSolid::init_one(int i, int j)
 {
   if (!has_mat[i] || !has_mat[j])
