@@ -14,7 +14,7 @@ from pyrotsph.particles import STATE_FIX, STATE_SECTION
 datafile, out, nsteps, mode = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
 assert mode in ("own", "lammps")
 lmp = pyrotsph.new_lammps()
-for c in ["units si", "atom_style sphere", "atom_modify map array", "newton off", "boundary f f f",
+for c in ["units si", "atom_style sphere", "atom_modify map array sort 0 0.0", "newton off", "boundary f f f",
           "comm_modify vel yes", STATE_FIX, f"read_data {datafile} fix ROTSPH_STATE NULL {STATE_SECTION}",
           f"pair_style rotsph/solid energy compatible list {mode}", "pair_coeff * * basalt",
           "neighbor 0.4 bin", "neigh_modify every 1 delay 0 check yes",

@@ -36,11 +36,17 @@ def cloud(n=1500, seed=7):
     return Particles(x=x, m=2700.0 * 0.9, h=h, rho=rho, v=v)
 
 
-def run(tmp_path, np_, mode, steps=20):
-    data = tmp_path / "cloud.data"
+def run(tmp_path, np_, mode, steps=20, far=False, half=60.0):
+    """The cloud (and, far=True, two particles 1e6 m away) in a box of +-half [m]."""
+    name = f"cloud{'_far' if far else ''}_{half:g}"
+    data = tmp_path / f"{name}.data"
     if not data.exists():
-        write_data(str(data), cloud(), [-60] * 3, [60] * 3, ntypes=1)
-    out = tmp_path / f"{mode}_{np_}.npz"
+        p = cloud()
+        if far:
+            p = Particles.concat([p, Particles(x=np.array([[9.0e5, -3.0e5, 7.0e5], [-8.0e5, 6.0e5, -9.0e5]]),
+                                               m=2700.0 * 0.9, h=np.array([1.0, 2.0]), rho=2700.0)])
+        write_data(str(data), p, [-half] * 3, [half] * 3, ntypes=1)
+    out = tmp_path / f"{mode}_{np_}_{name}.npz"
     mpirun(os.path.join(HERE, "pair_list_run.py"), data, out, steps, mode, np_=np_)
     return dict(np.load(out))
 
@@ -59,3 +65,22 @@ def test_own_list_gives_lammps_lists_state_on_one_and_two_ranks(tmp_path):
         assert max(err.values()) < 1e-11, (name, err)
     # it did something: the pair forces changed the speeds, the velocity gradient built stresses
     assert np.abs(own1["v"] - cloud().v).max() > 1.0 and np.abs(own1["d2_S"]).max() > 1e6
+
+
+@pytest.mark.mpi
+def test_far_particles_neither_blow_up_the_grid_nor_change_the_pairs(tmp_path):
+    """Two particles 1e6 m from a cloud of 25 m spread the list's grid over 1.8e6 m. The cells
+    stay as small, and a row is found by bisection once a dense row table would hold more than
+    4 rows per atom: here it would need ~1e11 rows (the allocation fails), and on the default
+    10k state with two such particles it held 1.1e7 and made a build 4x slower (19 against 5 ms
+    in the development harness). The cloud evolves as without them, on 1 and 2 ranks (measured:
+    round-off, 1e-16-2e-15)."""
+    for np_ in (1, 2):
+        a = run(tmp_path, np_, "own", half=1e6)
+        b = run(tmp_path, np_, "own", far=True, half=1e6)
+        n = len(a["x"])
+        err = rel(a, {k: v[:n] for k, v in b.items()})
+        print(np_, {k: f"{v:.1e}" for k, v in err.items()})
+        assert max(err.values()) < 1e-11, (np_, err)
+        # alone, the far ones keep their speed (no pair force reaches them)
+        assert np.array_equal(b["v"][n:], np.zeros((2, 3)))

@@ -119,17 +119,32 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   const int m = static_cast<int>(ckey_.size());
   cstart_.push_back(nall);
   // the rows' first occupied cells (rows by x, then y, cells in a row by z): row r's cells are
-  // ckey_[rowfirst_[r] .. rowfirst_[r + 1])
+  // ckey_[rowfirst_[r] .. rowfirst_[r + 1]). The table is dense, so only while it is at most
+  // max(4 nall, 4096) rows; beyond (a far atom spreads the grid) a row is found by bisection.
   const uint64_t nrows = uint64_t(n[0] + 2 * pad[0]) * Y;
-  rowfirst_.assign(nrows + 1, 0);
-  for (int c = 0; c < m; c++) rowfirst_[ckey_[c] / Z + 1]++;
-  for (uint64_t r = 0; r < nrows; r++) rowfirst_[r + 1] += rowfirst_[r];
+  const bool dense = double(nrows) <= std::fmax(4.0 * nall, 4096.0);
+  if (dense) {
+    rowfirst_.assign(nrows + 1, 0);
+    for (int c = 0; c < m; c++) rowfirst_[ckey_[c] / Z + 1]++;
+    for (uint64_t r = 0; r < nrows; r++) rowfirst_[r + 1] += rowfirst_[r];
+  } else {
+    rowfirst_.clear();
+    rowfirst_.shrink_to_fit();
+  }
   // the sorted atoms of the cells of row r with z cells in [za, zb]
   auto run = [&](uint64_t r, int64_t za, int64_t zb, int &q0, int &q1) {
-    int c0 = rowfirst_[r], c1 = rowfirst_[r + 1];
-    while (c0 < c1 && int64_t(ckey_[c0] % Z) < za) c0++;
-    int c = c0;
-    while (c < c1 && int64_t(ckey_[c] % Z) <= zb) c++;
+    int c0, c;
+    if (dense) {
+      const int c1 = rowfirst_[r + 1];
+      c0 = rowfirst_[r];
+      while (c0 < c1 && int64_t(ckey_[c0] % Z) < za) c0++;
+      c = c0;
+      while (c < c1 && int64_t(ckey_[c] % Z) <= zb) c++;
+    } else {
+      const auto a = std::lower_bound(ckey_.begin(), ckey_.end(), r * Z + uint64_t(za));
+      c0 = static_cast<int>(a - ckey_.begin());
+      c = static_cast<int>(std::upper_bound(a, ckey_.end(), r * Z + uint64_t(zb)) - ckey_.begin());
+    }
     q0 = cstart_[c0];
     q1 = cstart_[c];
   };
