@@ -372,7 +372,7 @@ void FixRotSPHIntegrate::final_integrate()
     if (strength)
       for (int k = 0; k < 6; k++) st.S[i][k] += 0.5 * dt * (st.dS[i][k] - X.dS[i][k]);
   }
-  if (scheme == LEAPFROG) pair->compatible_kick(0.5 * dt, X.v0);
+  if (scheme == LEAPFROG) pair->compatible_kick_final(0.5 * dt, X.v0);
   for (int i = 0; i < nlocal; i++)
     if (mask[i] & groupbit) clamp(i);
 }

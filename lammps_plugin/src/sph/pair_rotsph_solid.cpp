@@ -53,7 +53,7 @@ PairRotSPHSolid::~PairRotSPHSolid()
   memory->destroy(msum);
   memory->destroy(gsum);
   memory->destroy(deav);
-  memory->destroy(vbar);
+  memory->destroy(kick);
   memory->destroy(pq);
   memory->destroy(shear);
   memory->destroy(xsum);
@@ -101,6 +101,7 @@ void PairRotSPHSolid::init_style()
   }
   StateView::ensure(lmp);
   state.refresh(lmp);
+  kick_ready = false;    // a new run: atoms may have been deleted or reordered since
 
   // Default density: the material's reference density where none was set; sanity of h and m.
   const int nlocal = atom->nlocal;
@@ -206,12 +207,12 @@ void PairRotSPHSolid::grow_scratch()
   memory->destroy(msum);
   memory->destroy(gsum);
   memory->destroy(deav);
-  memory->destroy(vbar);
+  memory->destroy(kick);
   memory->destroy(pq);
   memory->destroy(shear);
   memory->destroy(xsum);
   bals = deav = pq = nullptr;
-  rstress = msum = vbar = xsum = nullptr;
+  rstress = msum = kick = xsum = nullptr;
   shear = nullptr;
   memory->create(pres, nmax, "rotsph:p");
   memory->create(cs, nmax, "rotsph:cs");
@@ -221,7 +222,7 @@ void PairRotSPHSolid::grow_scratch()
   if (terms & 2) memory->create(rstress, nmax, 6, "rotsph:r");
   if (terms & 4) memory->create(msum, nmax, 6, "rotsph:m");
   if (terms & 8) memory->create(deav, nmax, "rotsph:deav");
-  if (terms & 16) memory->create(vbar, nmax, 3, "rotsph:vbar");
+  if (terms & 16) memory->create(kick, nmax, 8, "rotsph:kick");
   if (terms & 32) {
     memory->create(pq, nmax, "rotsph:pq");
     memory->create(shear, nmax, "rotsph:shear");
@@ -594,6 +595,8 @@ void PairRotSPHSolid::compute(int eflag, int vflag)
   ev_init(eflag, vflag);
   state.refresh(lmp);
   grow_scratch();
+  // a run's set-up evaluates the forces anew (the state may have been changed in between)
+  if (update->setupflag) kick_ready = false;
   const int nlocal = atom->nlocal;
   const int *type = atom->type;
 
@@ -644,12 +647,29 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   if (!energy_compatible) return;
   state.refresh(lmp);
   const int nlocal = atom->nlocal;
+  const double *rmass = atom->rmass;
   double **v = atom->v;
+  if (kick_ready) {
+    // The first kick of a step, from v^{n+1} (= vold) with the forces of the last final kick:
+    // its time-centred velocity is v^{n+1} + (dtk / (2 kick_dtk)) delta, so its work is a sum of
+    // the final kick's A and B, if v^{n+1} is still what that kick left (no fix changed it).
+    kick_ready = false;
+    int same = nlocal == kick_nlocal;
+    for (int i = 0; i < nlocal && same; i++)
+      same = vold[i][0] == kick[i][0] && vold[i][1] == kick[i][1] && vold[i][2] == kick[i][2];
+    int all;
+    MPI_Allreduce(&same, &all, 1, MPI_INT, MPI_MIN, world);
+    if (all) {
+      const double r = dtk / (2.0 * kick_dtk);
+      for (int i = 0; i < nlocal; i++)
+        state.e[i] -= 0.5 * dtk * (kick[i][6] + r * kick[i][7]) / rmass[i];
+      return;
+    }
+  }
   for (int i = 0; i < nlocal; i++)
-    for (int k = 0; k < 3; k++) vbar[i][k] = 0.5 * (v[i][k] + vold[i][k]);
+    for (int k = 0; k < 3; k++) kick[i][k] = 0.5 * (v[i][k] + vold[i][k]);
   comm_mode = COMM_VBAR;
   comm->forward_comm(this);
-  const double *rmass = atom->rmass;
   const Pairs pl = pairs();
   const int inum = pl.inum;
   const int *ilist = pl.ilist, *numneigh = pl.numneigh;
@@ -659,19 +679,72 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   for (int ii = 0; ii < inum; ii++) {
     const int i = ilist[ii];
     const int *jlist = firstneigh[i];
+    const double *vi = kick[i];
     double dui = 0.0;
     for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
       if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
       const int j = jlist[jj] & NEIGHMASK;
-      const double *fp = forces.next();
-      const double w = 0.5 * dtk *
-          (fp[0] * (vbar[i][0] - vbar[j][0]) + fp[1] * (vbar[i][1] - vbar[j][1]) +
-           fp[2] * (vbar[i][2] - vbar[j][2]));
+      const double *fp = forces.next(), *vj = kick[j];
+      const double w = 0.5 * dtk * (fp[0] * (vi[0] - vj[0]) + fp[1] * (vi[1] - vj[1]) + fp[2] * (vi[2] - vj[2]));
       dui -= w;
       if (j < nlocal) state.e[j] -= w / rmass[j];
     }
     state.e[i] += dui / rmass[i];
   }
+}
+
+// The kick after the force evaluation, from vold = v^{n+1/2} to v = v^{n+1}: its time-centred
+// velocity is v - delta / 2 with delta = v - vold, and its work on particle i is
+// -dtk / 2 (A_i - B_i / 2), with A_i = sum_j fp.(v_i - v_j) and B_i = sum_j fp.(delta_i - delta_j)
+// over i's pairs (each pair's work shared by its two particles, as in compatible_kick).
+PYROTSPH_HOT void PairRotSPHSolid::compatible_kick_final(double dtk, double **vold)
+{
+  if (!energy_compatible) return;
+  state.refresh(lmp);
+  const int nlocal = atom->nlocal;
+  const double *rmass = atom->rmass;
+  double **v = atom->v;
+  for (int i = 0; i < nlocal; i++) {
+    for (int k = 0; k < 3; k++) {
+      kick[i][k] = v[i][k];
+      kick[i][3 + k] = v[i][k] - vold[i][k];
+    }
+    kick[i][6] = kick[i][7] = 0.0;
+  }
+  comm_mode = COMM_KICK;
+  comm->forward_comm(this);
+  const Pairs pl = pairs();
+  const int inum = pl.inum;
+  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
+  int *const *firstneigh = pl.firstneigh;
+  size_t ip = 0;
+  PyroSPH::PairForces::Reader forces(fpair_store);
+  for (int ii = 0; ii < inum; ii++) {
+    const int i = ilist[ii];
+    const int *jlist = firstneigh[i];
+    double *ki = kick[i];
+    double ai = 0.0, bi = 0.0;
+    for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
+      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
+      const int j = jlist[jj] & NEIGHMASK;
+      const double *fp = forces.next();
+      double *kj = kick[j];
+      const double a = fp[0] * (ki[0] - kj[0]) + fp[1] * (ki[1] - kj[1]) + fp[2] * (ki[2] - kj[2]);
+      const double b = fp[0] * (ki[3] - kj[3]) + fp[1] * (ki[4] - kj[4]) + fp[2] * (ki[5] - kj[5]);
+      ai += a;
+      bi += b;
+      if (j < nlocal) {
+        kj[6] += a;
+        kj[7] += b;
+      }
+    }
+    ki[6] += ai;
+    ki[7] += bi;
+  }
+  for (int i = 0; i < nlocal; i++) state.e[i] -= 0.5 * dtk * (kick[i][6] - 0.5 * kick[i][7]) / rmass[i];
+  kick_ready = true;
+  kick_nlocal = nlocal;
+  kick_dtk = dtk;
 }
 
 int PairRotSPHSolid::pack_forward_comm(int n, int *list_, double *buf, int, int *)
@@ -694,8 +767,9 @@ int PairRotSPHSolid::pack_forward_comm(int n, int *list_, double *buf, int, int 
   } else if (comm_mode == COMM_BALSARA) {
     for (int k = 0; k < n; k++) buf[m++] = bals[list_[k]];
   } else {
+    const int w = comm_mode == COMM_KICK ? 6 : 3;
     for (int k = 0; k < n; k++)
-      for (int c = 0; c < 3; c++) buf[m++] = vbar[list_[k]][c];
+      for (int c = 0; c < w; c++) buf[m++] = kick[list_[k]][c];
   }
   return m;
 }
@@ -720,8 +794,9 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
   } else if (comm_mode == COMM_BALSARA) {
     for (int j = first; j < last; j++) bals[j] = buf[m++];
   } else {
+    const int w = comm_mode == COMM_KICK ? 6 : 3;
     for (int j = first; j < last; j++)
-      for (int c = 0; c < 3; c++) vbar[j][c] = buf[m++];
+      for (int c = 0; c < w; c++) kick[j][c] = buf[m++];
   }
 }
 
@@ -729,7 +804,7 @@ double PairRotSPHSolid::memory_usage()
 {
   const int t = nmax_terms;
   const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
-      ((t & 8) ? 1 : 0) + ((t & 16) ? 3 : 0) + ((t & 32) ? 16 : 0);
+      ((t & 8) ? 1 : 0) + ((t & 16) ? 8 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
       fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);
 }

@@ -41,7 +41,11 @@ class PairRotSPHSolid : public Pair {
   const PyroSPH::Material &material(int type) const { return mats[type]; }
   // Compatibly-differenced energy: after a kick of length dtk that took the velocities from
   // vold to the current ones, give each particle its share of the pairwise work (Owen 2014).
+  // compatible_kick_final is the kick after the force evaluation: its one pass over the pairs
+  // also keeps, per atom, what the next step's first kick (the same forces) needs, so that kick
+  // makes no pass of its own unless something changed the velocities in between.
   void compatible_kick(double dtk, double **vold);
+  void compatible_kick_final(double dtk, double **vold);
 
   PyroSPH::StateView state;    // per-atom arrays (refreshed every compute)
 
@@ -85,7 +89,12 @@ class PairRotSPHSolid : public Pair {
   double **msum = nullptr;       // correction-tensor sums (Voigt 6)
   double **gsum = nullptr;       // velocity-gradient sums (9)
   double *deav = nullptr;        // AV heating
-  double **vbar = nullptr;       // compatible energy: time-centred velocity (3)
+  // compatible energy, per local + ghost atom: v and delta = v - vold of the last final kick (6),
+  // then (local atoms) its sums A = sum fp.(v_i - v_j) and B = sum fp.(delta_i - delta_j)
+  double **kick = nullptr;
+  bool kick_ready = false;    // A, B belong to the forces and velocities now held
+  int kick_nlocal = 0;
+  double kick_dtk = 0.0;      // the final kick's length [s]
   // shear_pairs body: -p/rho^2, "carries shear" flags (local + ghost, from the forwarded D, e and
   // the type), and the gradient (9) + correction (6) sums of the pairs left out of the shear sums
   double *pq = nullptr;
@@ -97,7 +106,7 @@ class PairRotSPHSolid : public Pair {
   std::vector<unsigned char> fpair_keep;    // per list entry: 1 if within reach (its force stored)
 
   int comm_mode = 0;
-  enum { COMM_STATE = 1, COMM_BALSARA = 2, COMM_VBAR = 3 };
+  enum { COMM_STATE = 1, COMM_BALSARA = 2, COMM_VBAR = 3, COMM_KICK = 4 };
 
   void allocate();
   // settings(): the pair_style keywords, by group (true: taken)
