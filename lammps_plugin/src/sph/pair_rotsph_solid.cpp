@@ -53,7 +53,6 @@ PairRotSPHSolid::~PairRotSPHSolid()
   memory->destroy(msum);
   memory->destroy(gsum);
   memory->destroy(deav);
-  memory->destroy(kick);
   memory->destroy(pq);
   memory->destroy(shear);
   memory->destroy(xsum);
@@ -207,12 +206,11 @@ void PairRotSPHSolid::grow_scratch()
   memory->destroy(msum);
   memory->destroy(gsum);
   memory->destroy(deav);
-  memory->destroy(kick);
   memory->destroy(pq);
   memory->destroy(shear);
   memory->destroy(xsum);
   bals = deav = pq = nullptr;
-  rstress = msum = kick = xsum = nullptr;
+  rstress = msum = xsum = nullptr;
   shear = nullptr;
   memory->create(pres, nmax, "rotsph:p");
   memory->create(cs, nmax, "rotsph:cs");
@@ -222,7 +220,6 @@ void PairRotSPHSolid::grow_scratch()
   if (terms & 2) memory->create(rstress, nmax, 6, "rotsph:r");
   if (terms & 4) memory->create(msum, nmax, 6, "rotsph:m");
   if (terms & 8) memory->create(deav, nmax, "rotsph:deav");
-  if (terms & 16) memory->create(kick, nmax, 8, "rotsph:kick");
   if (terms & 32) {
     memory->create(pq, nmax, "rotsph:pq");
     memory->create(shear, nmax, "rotsph:shear");
@@ -648,7 +645,7 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   state.refresh(lmp);
   const int nlocal = atom->nlocal;
   const double *rmass = atom->rmass;
-  double **v = atom->v;
+  double **v = atom->v, **kick = kick_rows();
   if (kick_ready) {
     // The first kick of a step, from v^{n+1} (= vold) with the forces of the last final kick:
     // its time-centred velocity is v^{n+1} + (dtk / (2 kick_dtk)) delta, so its work is a sum of
@@ -703,7 +700,7 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick_final(double dtk, double **vo
   state.refresh(lmp);
   const int nlocal = atom->nlocal;
   const double *rmass = atom->rmass;
-  double **v = atom->v;
+  double **v = atom->v, **kick = kick_rows();
   for (int i = 0; i < nlocal; i++) {
     for (int k = 0; k < 3; k++) {
       kick[i][k] = v[i][k];
@@ -768,6 +765,7 @@ int PairRotSPHSolid::pack_forward_comm(int n, int *list_, double *buf, int, int 
     for (int k = 0; k < n; k++) buf[m++] = bals[list_[k]];
   } else {
     const int w = comm_mode == COMM_KICK ? 6 : 3;
+    double **kick = kick_rows();
     for (int k = 0; k < n; k++)
       for (int c = 0; c < w; c++) buf[m++] = kick[list_[k]][c];
   }
@@ -795,6 +793,7 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
     for (int j = first; j < last; j++) bals[j] = buf[m++];
   } else {
     const int w = comm_mode == COMM_KICK ? 6 : 3;
+    double **kick = kick_rows();
     for (int j = first; j < last; j++)
       for (int c = 0; c < w; c++) kick[j][c] = buf[m++];
   }
@@ -804,7 +803,7 @@ double PairRotSPHSolid::memory_usage()
 {
   const int t = nmax_terms;
   const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
-      ((t & 8) ? 1 : 0) + ((t & 16) ? 8 : 0) + ((t & 32) ? 16 : 0);
+      ((t & 8) ? 1 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
       fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);
 }

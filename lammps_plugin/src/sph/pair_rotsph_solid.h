@@ -90,8 +90,10 @@ class PairRotSPHSolid : public Pair {
   double **gsum = nullptr;       // velocity-gradient sums (9)
   double *deav = nullptr;        // AV heating
   // compatible energy, per local + ghost atom: v and delta = v - vold of the last final kick (6),
-  // then (local atoms) its sums A = sum fp.(v_i - v_j) and B = sum fp.(delta_i - delta_j)
-  double **kick = nullptr;
+  // then (local atoms) its sums A = sum fp.(v_i - v_j) and B = sum fp.(delta_i - delta_j). The
+  // rows are gsum's: the kicks run after one force evaluation and before the next, while the
+  // gradient sums are dead (zeroed at the start of every compute, read only within it)
+  double **kick_rows() const { return gsum; }
   bool kick_ready = false;    // A, B belong to the forces and velocities now held
   int kick_nlocal = 0;
   double kick_dtk = 0.0;      // the final kick's length [s]
