@@ -637,6 +637,25 @@ void PairRotSPHSolid::compute(int eflag, int vflag)
     for (int i = 0; i < nlocal; i++) state.de[i] += deav[i];
 }
 
+template <class OnPair, class OnDone>
+__attribute__((always_inline)) inline void PairRotSPHSolid::for_each_force_pair(OnPair &&pair, OnDone &&done)
+{
+  const Pairs pl = pairs();
+  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
+  int *const *firstneigh = pl.firstneigh;
+  size_t ip = 0;
+  PyroSPH::PairForces::Reader forces(fpair_store);
+  for (int ii = 0; ii < pl.inum; ii++) {
+    const int i = ilist[ii];
+    const int *jlist = firstneigh[i];
+    for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
+      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
+      pair(i, jlist[jj] & NEIGHMASK, forces.next());
+    }
+    done(i);
+  }
+}
+
 // Compatibly-differenced energy (Owen 2014): each pair's work F_ij . (vbar_i - vbar_j) dtk is
 // split equally between i and j, so kinetic + internal energy is conserved to round-off.
 PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
@@ -667,27 +686,18 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
     for (int k = 0; k < 3; k++) kick[i][k] = 0.5 * (v[i][k] + vold[i][k]);
   comm_mode = COMM_VBAR;
   comm->forward_comm(this);
-  const Pairs pl = pairs();
-  const int inum = pl.inum;
-  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
-  int *const *firstneigh = pl.firstneigh;
-  size_t ip = 0;
-  PyroSPH::PairForces::Reader forces(fpair_store);
-  for (int ii = 0; ii < inum; ii++) {
-    const int i = ilist[ii];
-    const int *jlist = firstneigh[i];
-    const double *vi = kick[i];
-    double dui = 0.0;
-    for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
-      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
-      const int j = jlist[jj] & NEIGHMASK;
-      const double *fp = forces.next(), *vj = kick[j];
-      const double w = 0.5 * dtk * (fp[0] * (vi[0] - vj[0]) + fp[1] * (vi[1] - vj[1]) + fp[2] * (vi[2] - vj[2]));
-      dui -= w;
-      if (j < nlocal) state.e[j] -= w / rmass[j];
-    }
-    state.e[i] += dui / rmass[i];
-  }
+  double dui = 0.0;
+  for_each_force_pair(
+      [&](int i, int j, const double *fp) {
+        const double *vi = kick[i], *vj = kick[j];
+        const double w = 0.5 * dtk * (fp[0] * (vi[0] - vj[0]) + fp[1] * (vi[1] - vj[1]) + fp[2] * (vi[2] - vj[2]));
+        dui -= w;
+        if (j < nlocal) state.e[j] -= w / rmass[j];
+      },
+      [&](int i) {
+        state.e[i] += dui / rmass[i];
+        dui = 0.0;
+      });
 }
 
 // The kick after the force evaluation, from vold = v^{n+1/2} to v = v^{n+1}: its time-centred
@@ -710,34 +720,25 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick_final(double dtk, double **vo
   }
   comm_mode = COMM_KICK;
   comm->forward_comm(this);
-  const Pairs pl = pairs();
-  const int inum = pl.inum;
-  const int *ilist = pl.ilist, *numneigh = pl.numneigh;
-  int *const *firstneigh = pl.firstneigh;
-  size_t ip = 0;
-  PyroSPH::PairForces::Reader forces(fpair_store);
-  for (int ii = 0; ii < inum; ii++) {
-    const int i = ilist[ii];
-    const int *jlist = firstneigh[i];
-    double *ki = kick[i];
-    double ai = 0.0, bi = 0.0;
-    for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
-      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
-      const int j = jlist[jj] & NEIGHMASK;
-      const double *fp = forces.next();
-      double *kj = kick[j];
-      const double a = fp[0] * (ki[0] - kj[0]) + fp[1] * (ki[1] - kj[1]) + fp[2] * (ki[2] - kj[2]);
-      const double b = fp[0] * (ki[3] - kj[3]) + fp[1] * (ki[4] - kj[4]) + fp[2] * (ki[5] - kj[5]);
-      ai += a;
-      bi += b;
-      if (j < nlocal) {
-        kj[6] += a;
-        kj[7] += b;
-      }
-    }
-    ki[6] += ai;
-    ki[7] += bi;
-  }
+  double ai = 0.0, bi = 0.0;
+  for_each_force_pair(
+      [&](int i, int j, const double *fp) {
+        const double *ki = kick[i];
+        double *kj = kick[j];
+        const double a = fp[0] * (ki[0] - kj[0]) + fp[1] * (ki[1] - kj[1]) + fp[2] * (ki[2] - kj[2]);
+        const double b = fp[0] * (ki[3] - kj[3]) + fp[1] * (ki[4] - kj[4]) + fp[2] * (ki[5] - kj[5]);
+        ai += a;
+        bi += b;
+        if (j < nlocal) {
+          kj[6] += a;
+          kj[7] += b;
+        }
+      },
+      [&](int i) {
+        kick[i][6] += ai;
+        kick[i][7] += bi;
+        ai = bi = 0.0;
+      });
   for (int i = 0; i < nlocal; i++) state.e[i] -= 0.5 * dtk * (kick[i][6] - 0.5 * kick[i][7]) / rmass[i];
   kick_ready = true;
   kick_nlocal = nlocal;

@@ -127,6 +127,9 @@ class PairRotSPHSolid : public Pair {
   void loop_pairs();
   using LoopFn = void (PairRotSPHSolid::*)();
   template <int I> static void fill_table(LoopFn *t);
+  // every pair within reach at the last force evaluation, in list order: pair(i, j, fp) with its
+  // stored force fp[3], then done(i) after i's pairs (inlined into each kick's clones)
+  template <class OnPair, class OnDone> inline void for_each_force_pair(OnPair &&pair, OnDone &&done);
   LoopFn pair_table[256];    // the compiled loop_pairs, by fill_table's index (null: never asked for)
 };
 
