@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .sph_run import SPHRun, _comm, _from_state, _log
+from .sph_run import GRAVITY_CACHE, SPHRun, _comm, _from_state, _log
 
 
 @dataclasses.dataclass
@@ -36,12 +36,15 @@ def continue_from(scene, ck: Checkpoint, *, phase: str, workdir: str, box_half: 
     after every chunk (docs/output.md, "Checkpoints and resumes"), so both continue from the same
     LAMMPS state: the same box, the same atoms on each rank in the same order, hence the same
     neighbour sums to the last bit, on any number of ranks. ck.info may carry the phase's
-    neighbour skin ("skin") and the first total energy of the energy warning ("energy0",
-    "energy_warned")."""
+    neighbour skin ("skin"), the first total energy of the energy warning ("energy0",
+    "energy_warned") and the held gravity field ("gravity_held", with its cache as state "gacc")."""
     info = json.loads(json.dumps(ck.info, default=_jsonable))  # as a checkpoint file gives it back
-    restore = {"d_D13": ck.state["D13"]} if "D13" in ck.state else None
+    restore = {"d_D13": ck.state["D13"]} if "D13" in ck.state else {}
+    held = info.get("gravity_held") if "gacc" in ck.state else None
+    if held is not None:  # the field the run held goes on being held until it is due
+        restore[GRAVITY_CACHE] = ck.state["gacc"]
     run = SPHRun(scene, ck.particles(), phase=phase, workdir=workdir, box_half=box_half, time=ck.time,
-                 step=ck.step, restore=restore, skin=info.get("skin"), log_append=True)
+                 step=ck.step, restore=restore, skin=info.get("skin"), log_append=True, gravity_held=held)
     run._e0, run._warned = info.get("energy0"), bool(info.get("energy_warned", False))
     run.escaped = list(ck.escaped)
     return run
@@ -49,7 +52,8 @@ def continue_from(scene, ck: Checkpoint, *, phase: str, workdir: str, box_half: 
 
 def run_info(run: SPHRun) -> dict:
     """What :func:`continue_from` takes over from a run besides its particles (checkpoint info)."""
-    return {"skin": run.skin, "energy0": run._e0, "energy_warned": run._warned}
+    return {"skin": run.skin, "energy0": run._e0, "energy_warned": run._warned,
+            "gravity_held": run.gravity_held()}
 
 
 def quarantine(path: str, why: str) -> str | None:

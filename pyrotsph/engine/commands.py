@@ -143,7 +143,9 @@ def integrate(scene: Scene, *, target_only_group: bool) -> str:
     return " ".join(w)
 
 
-def gravity(scene: Scene, *, soften: str = "sph") -> list[str]:
+def gravity(scene: Scene, *, soften: str = "sph", held: dict | None = None) -> list[str]:
+    """held: {"time" [s], "count", "energy" [J]} of the field that the per-atom cache holds when a
+    run continues in a new instance (its first set-up then evaluates only when the field is due)."""
     n = scene.numerics
     if not n.gravity:
         return []
@@ -151,6 +153,9 @@ def gravity(scene: Scene, *, soften: str = "sph") -> list[str]:
          "order", integer(n.gravity_order, "numerics.gravity_order"), "soften", word(soften, "soften")]
     if n.gravity_reuse > 0:
         w += ["reuse", num(n.gravity_reuse, "numerics.gravity_reuse")]
+        if held is not None:
+            w += ["held", num(held["time"], "held time"), integer(held["count"], "held count"),
+                  num(held["energy"], "held energy")]
     return [" ".join(w)]
 
 

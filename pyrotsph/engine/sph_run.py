@@ -21,6 +21,8 @@ STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass",
                 ("h", "radius"), ("rho", "d_rho"), ("e", "d_e"), ("S", "d2_S"), ("D", "d_D"),
                 ("p", "d_p"))
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
+#: the gravity fix's per-atom cache of the field it holds (fix rotsph/gravity with `reuse`)
+GRAVITY_CACHE = "d2_rotsph_gacc_gravity"
 #: the neighbour skin over the largest h: 0.2 took 5.8-6.2 s against 0.3's 6.2-7.0 s for the 10k
 #: default impact's SPH phase on 2 ranks (0.1: 6.6-6.7 s; 0.8 was 7 % slower than 0.3), and
 #: 29.9-32.2 s against 31.0-38.8 s at 50k (docs/performance.md)
@@ -56,7 +58,7 @@ class SPHRun:
 
     def __init__(self, scene: Scene, p: Particles, *, phase: str, workdir: str, box_half: float,
                  time: float = 0.0, step: int = 0, restore: dict | None = None, skin: float | None = None,
-                 log_append: bool = False):
+                 log_append: bool = False, gravity_held: dict | None = None):
         """box_half [m]: the box is at least [-box_half, box_half]^3 and always holds every
         particle (with a margin), so a run restarted from any saved state has all its atoms.
         The phase's first instance (not log_append) also writes p as <phase>.data.
@@ -64,7 +66,8 @@ class SPHRun:
         restore: {LAMMPS per-atom name: values in p's order} set after the atoms are created
         (state that Particles does not carry, e.g. d_D13 of a checkpoint). skin [m]: the neighbour skin
         (default SKIN x max h; a continued run keeps the phase's). log_append: continue the LAMMPS
-        log of the phase rather than start it anew."""
+        log of the phase rather than start it anew. gravity_held: the held gravity field's time,
+        atom count and energy (:meth:`gravity_held`) when restore gives its per-atom cache."""
         from .lmp import new_lammps
 
         self.scene, self.phase = scene, phase
@@ -94,7 +97,7 @@ class SPHRun:
         self._create_atoms(p)
         cmds = commands.after_atoms(self.skin, self._collections)
         cmds += [commands.pair_style(scene, fracture=fracture), commands.material(scene)]
-        cmds += commands.gravity(scene) + commands.frame(scene)
+        cmds += commands.gravity(scene, held=gravity_held) + commands.frame(scene)
         if phase == "stabilization":
             cmds += commands.stabilize(scene)
         elif fracture and not restored:
@@ -186,6 +189,27 @@ class SPHRun:
         if inertial and self.scene.target.frame == "corotating":
             out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
         return out
+
+    def restart_arrays(self) -> dict:
+        """What a continued run needs besides the state: D^(1/3) (exact damage; D = D13^3 is not
+        invertible) and the gravity fix's per-atom cache (the field it holds), where they exist."""
+        out = {}
+        if self.lmp.numpy.extract_atom("d_D13") is not None:
+            out["D13"] = gather(self.lmp, "d_D13")
+        if self.gravity_held() is not None:
+            out["gacc"] = gather(self.lmp, GRAVITY_CACHE)
+        return out
+
+    def gravity_held(self) -> dict | None:
+        """The held gravity field's evaluation time [s], group atom count and potential energy
+        [J] (None without a held field)."""
+        n = self.scene.numerics
+        if not (n.gravity and n.gravity_reuse > 0) or self.lmp.numpy.extract_atom(GRAVITY_CACHE) is None:
+            return None
+        count = self.fix_vector("gravity", 8)
+        if count < 0:
+            return None
+        return {"time": self.fix_vector("gravity", 7), "count": int(count), "energy": self.fix_scalar("gravity")}
 
     def fix_scalar(self, fix_id: str) -> float:
         return float(self.lmp.extract_fix(fix_id, 0, 0))

@@ -23,7 +23,6 @@ from ..engine import trajectory
 from ..engine.sph_output import ResultsFile
 from ..particles import ETA_H, Particles, sphere
 from ..scene import Scene
-from ..engine.sph_setup import gather
 from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physics_summary
 from .stabilize import stabilized_target
 
@@ -345,8 +344,7 @@ def _saved_state(ph: _Phase, st: dict, finished=False) -> Checkpoint:
     time, step, next snapshot, the removed particles and what the run continues with."""
     run = ph.run
     raw = dict(run.state(inertial=False) if ph.scene.target.frame == "corotating" else st)
-    if run.lmp.numpy.extract_atom("d_D13") is not None:  # exact damage (D = D13^3 is not invertible)
-        raw["D13"] = gather(run.lmp, "d_D13")
+    raw.update(run.restart_arrays())  # D^(1/3), the held gravity field
     return Checkpoint(state=raw, time=run.time, step=run.step, snap_next=ph.snap_next, escaped=list(run.escaped),
                       finished=finished, info={"stabilization": ph.stab_info, **run_info(run)})
 

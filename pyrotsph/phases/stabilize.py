@@ -155,7 +155,8 @@ def _damp(scene: Scene, run: SPHRun, t0, history: list, ckpt, key, progress) -> 
         t_prev = t
         if t >= T * (1 - 1e-12) or (t >= 0.5 * T and measure < scene.stabilization.tolerance):
             break
-        ck = Checkpoint(state=run.state(inertial=False), time=t, step=run.step, snap_next=0, escaped=[],
+        ck = Checkpoint(state={**run.state(inertial=False), **run.restart_arrays()}, time=t, step=run.step,
+                        snap_next=0, escaped=[],
                         finished=False, info={"history": history, **run_info(run)})
         if comm.bcast(time.perf_counter() - t_ckpt > scene.output.checkpoint_every, root=0):  # collective
             save_checkpoint(ckpt, key, ck.state, time=ck.time, step=ck.step, info=ck.info)

@@ -22,7 +22,7 @@ FixRotSPHGravity::FixRotSPHGravity(LAMMPS *lmp, int narg, char **arg) : Fix(lmp,
   scalar_flag = 1;
   extscalar = 1;
   vector_flag = 1;
-  size_vector = 7;
+  size_vector = 9;
   extvector = 0;
   global_freq = 1;
   energy_global_flag = 1;    // fix_modify energy yes adds the potential energy to thermo pe
@@ -87,9 +87,19 @@ FixRotSPHGravity::FixRotSPHGravity(LAMMPS *lmp, int narg, char **arg) : Fix(lmp,
       const long n = integer(i, "leaf");
       if (n < 1 || n > 1024) error->all(FLERR, "fix rotsph/gravity: 'leaf' must be 1..1024, got {}", n);
       opt.leaf_size = (int) n;
+    } else if (k == "held") {
+      held_time = number(i, "held");
+      const long n = integer(i, "held");
+      held_energy = number(i, "held");
+      if (!std::isfinite(held_time) || n < 0 || !std::isfinite(held_energy))
+        error->all(FLERR, "fix rotsph/gravity: 'held' needs a time [s], an atom count >= 0 and an energy [J]");
+      held_count = n;
+      held_pending = true;
     } else
-      error->all(FLERR, "fix rotsph/gravity: unknown keyword '{}' (theta, order, soften, G, every, reuse, extrapolate, method, leaf)", k);
+      error->all(FLERR, "fix rotsph/gravity: unknown keyword '{}' (theta, order, soften, G, every, reuse, extrapolate, method, leaf, held)", k);
   }
+  if (held_pending && (!(reuse > 0.0) || extrapolate))
+    error->all(FLERR, "fix rotsph/gravity: 'held' needs 'reuse' (a time) and 'extrapolate no'");
   if (every_set && reuse_set)
     error->all(FLERR, "fix rotsph/gravity: use either 'every' (steps) or 'reuse' (time), not both");
   if (extrapolate && !(every > 1 || reuse > 0.0))
@@ -126,7 +136,17 @@ void FixRotSPHGravity::init()
 
 void FixRotSPHGravity::setup(int)
 {
-  last_step = -1;    // always evaluate at the start of a run (atoms may have changed in between)
+  if (held_pending) {
+    // the field held by the run this one continues (its cache restored into the per-atom
+    // array): used until it is due, or at once re-evaluated if the group's atoms changed
+    held_pending = false;
+    last_time = held_time;
+    last_count = held_count;
+    epot = held_energy;
+    last_step = update->ntimestep;
+  } else {
+    last_step = -1;    // always evaluate at the start of a run (atoms may have changed in between)
+  }
   post_force(0);
 }
 
@@ -376,7 +396,8 @@ double FixRotSPHGravity::compute_scalar() { return epot; }
 
 // 1 evaluations so far, 2 multipole interactions per atom, 3 direct pairs per atom,
 // 4 gather + tree build wall time [s], 5 walk wall time [s], 6 and 7 the same as CPU time of
-// the process [s] (last evaluation, slowest rank)
+// the process [s] (last evaluation, slowest rank), 8 the time of the field held [s], 9 its
+// group atom count (-1 before any evaluation): with the scalar, what `held` takes
 double FixRotSPHGravity::compute_vector(int i)
 {
   switch (i) {
@@ -386,7 +407,9 @@ double FixRotSPHGravity::compute_vector(int i)
     case 3: return t_build;
     case 4: return t_walk;
     case 5: return c_build;
-    default: return c_walk;
+    case 6: return c_walk;
+    case 7: return last_time;
+    default: return (double) last_count;
   }
 }
 

@@ -46,6 +46,12 @@ class FixRotSPHGravity : public Fix {
   bigint last_count = -1;   // group atoms at the last evaluation (a held field is stale when it changes)
   double last_time = 0.0;
   double epot = 0.0;        // total potential energy at the last evaluation [J]
+  // keyword held T N E: the per-atom cache already holds the field of an evaluation at time T [s]
+  // of N group atoms with potential energy E [J] (a run continued in a new instance): the first
+  // set-up uses it while it is due-free, instead of evaluating
+  bool held_pending = false;
+  double held_time = 0.0, held_energy = 0.0;
+  bigint held_count = -1;
   bigint nevals = 0;
   double nodes_per = 0.0, pairs_per = 0.0;    // interactions per atom (last evaluation)
   double t_build = 0.0, t_walk = 0.0;    // wall seconds of the last evaluation (max over ranks)
