@@ -188,8 +188,9 @@ void *PairRotSPHSolid::extract(const char *str, int &dim)
 // Re-done when atoms outgrow it or the pair_style keywords change which terms are on.
 int PairRotSPHSolid::scratch_terms() const
 {
+  // (the compatible-energy kicks have no scratch of their own: their rows are gsum's)
   return (balsara ? 1 : 0) | (astress ? 2 : 0) | (correction ? 4 : 0) | (av && !energy_compatible ? 8 : 0) |
-      (energy_compatible ? 16 : 0) | (shear_body && strength ? 32 : 0);
+      (shear_body && strength ? 32 : 0);
 }
 
 void PairRotSPHSolid::grow_scratch()

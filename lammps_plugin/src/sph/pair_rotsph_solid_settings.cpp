@@ -25,6 +25,17 @@ double num(LAMMPS *lmp, int narg, char **arg, int &i, const char *key)
   if (i + 1 >= narg) lmp->error->all(FLERR, "pair_style rotsph/solid: keyword '{}' is missing its value", key);
   return utils::numeric(FLERR, arg[++i], false, lmp);
 }
+// one of two words: true for the first; what names the choice in the error message
+bool choice(LAMMPS *lmp, int narg, char **arg, int &i, const char *key, const char *what, const char *first,
+            const char *second)
+{
+  if (i + 1 >= narg) lmp->error->all(FLERR, "pair_style rotsph/solid: keyword '{}' is missing its value", key);
+  const std::string v = arg[++i];
+  if (v == first) return true;
+  if (v != second)
+    lmp->error->all(FLERR, "pair_style rotsph/solid: unknown {} '{}' ({}, {})", what, v, first, second);
+  return false;
+}
 }    // namespace
 
 void PairRotSPHSolid::settings(int narg, char **arg)
@@ -91,29 +102,13 @@ bool PairRotSPHSolid::scheme_keyword(int narg, char **arg, int &i)
 {
   const std::string k = arg[i];
   if (k == "energy") {
-    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'energy' is missing its value");
-    const std::string v = arg[++i];
-    if (v == "standard") energy_compatible = false;
-    else if (v == "compatible") energy_compatible = true;
-    else error->all(FLERR, "pair_style rotsph/solid: unknown energy scheme '{}' (standard, compatible)", v);
+    energy_compatible = !choice(lmp, narg, arg, i, "energy", "energy scheme", "standard", "compatible");
   } else if (k == "shear_pairs") {
-    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'shear_pairs' is missing its value");
-    const std::string v = arg[++i];
-    if (v == "body") shear_body = true;
-    else if (v == "all") shear_body = false;
-    else error->all(FLERR, "pair_style rotsph/solid: unknown shear_pairs '{}' (body, all)", v);
+    shear_body = choice(lmp, narg, arg, i, "shear_pairs", "shear_pairs", "body", "all");
   } else if (k == "correction_fallback") {
-    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'correction_fallback' is missing its value");
-    const std::string v = arg[++i];
-    if (v == "pinv") corr_identity = false;
-    else if (v == "identity") corr_identity = true;
-    else error->all(FLERR, "pair_style rotsph/solid: unknown correction_fallback '{}' (pinv, identity)", v);
+    corr_identity = !choice(lmp, narg, arg, i, "correction_fallback", "correction_fallback", "pinv", "identity");
   } else if (k == "damage_h") {
-    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'damage_h' is missing its value");
-    const std::string v = arg[++i];
-    if (v == "initial") damage_h_initial = true;
-    else if (v == "current") damage_h_initial = false;
-    else error->all(FLERR, "pair_style rotsph/solid: unknown damage_h '{}' (initial, current)", v);
+    damage_h_initial = choice(lmp, narg, arg, i, "damage_h", "damage_h", "initial", "current");
   } else
     return false;
   return true;
@@ -128,11 +123,7 @@ bool PairRotSPHSolid::numerics_keyword(int narg, char **arg, int &i)
     hgrow = num(lmp, narg, arg, i, "hgrow");
     if (hgrow < 1.0) error->all(FLERR, "pair_style rotsph/solid: hgrow must be >= 1, got {}", hgrow);
   } else if (k == "list") {
-    if (i + 1 >= narg) error->all(FLERR, "pair_style rotsph/solid: keyword 'list' is missing its value");
-    const std::string v = arg[++i];
-    if (v == "own") own_list = true;
-    else if (v == "lammps") own_list = false;
-    else error->all(FLERR, "pair_style rotsph/solid: unknown list '{}' (own, lammps)", v);
+    own_list = choice(lmp, narg, arg, i, "list", "list", "own", "lammps");
   } else if (k == "pinv_tol") {
     pinv_tol = num(lmp, narg, arg, i, "pinv_tol");
     if (pinv_tol <= 0.0 || pinv_tol >= 1.0) error->all(FLERR, "pair_style rotsph/solid: pinv_tol must be in (0,1), got {}", pinv_tol);
