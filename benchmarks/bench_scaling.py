@@ -47,7 +47,7 @@ def _worker(n, steps, out, result):
     from pyrotsph.engine.lmp import new_lammps
     from pyrotsph.particles import Particles
     from pyrotsph.phases import SPHRun
-    from pyrotsph.phases.fragment import impactor_particles
+    from pyrotsph.phases.fragment import box_half, impactor_particles
     from pyrotsph.phases.stabilize import target_particles
     from pyrotsph.scene import scene_from_dict
 
@@ -63,7 +63,7 @@ def _worker(n, steps, out, result):
     tgt = target_particles(scene)
     p = Particles.concat([tgt, impactor_particles(scene, tgt)])
     t_build = time.perf_counter() - t0
-    run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=1.5 * scene.target.diameter)
+    run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=box_half(scene))
     t1 = time.perf_counter()
     run.advance(0)
     t2 = time.perf_counter()

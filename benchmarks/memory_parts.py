@@ -44,6 +44,7 @@ def _worker(case, n, seed, variant, result):
     from bench_scaling import lammps_memory
     from pyrotsph.engine.checkpoint import Checkpoint, continue_from
     from pyrotsph.engine.lmp import new_lammps
+    from pyrotsph.phases.fragment import box_half
     from pyrotsph.scene import scene_from_dict
 
     comm = MPI.COMM_WORLD
@@ -61,7 +62,7 @@ def _worker(case, n, seed, variant, result):
     gc.collect()
     comm.Barrier()
     base = _rss()
-    run = continue_from(scene, ck, phase="fragmentation", workdir=out, box_half=1.5 * scene.target.diameter)
+    run = continue_from(scene, ck, phase="fragmentation", workdir=out, box_half=box_half(scene))
     run.advance(0)
     after_setup = _rss() - base
     run.advance(20)

@@ -26,6 +26,10 @@ from ..scene import Scene
 from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physics_summary
 from .stabilize import stabilized_target
 
+#: particles farther than FAR target radii from the target's centre of mass are taken out after
+#: each chunk (ballistic ejecta, SPHRun.remove_far)
+FAR = 6.0
+
 
 def impactor_count(scene: Scene, target: Particles) -> int:
     """SPH particles of the impactor: max(n_density, n_min) (the method's ImpactorIc), n_density
@@ -206,7 +210,7 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
     if start is None:  # the target and the impactor at t = 0
         parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
-        run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=3.0 * R)
+        run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=box_half(scene))
         t0, snap_next = 0.0, 0
         # set-up: forces, derivatives, gravity energy and the first time step, which already
         # lands on the first chunk's end (_chunk), as the set-up of a chunk's own run would
@@ -217,7 +221,7 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
         run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
     res = _open_results(scene, results, start, t0, comm)
     ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
-                fresh=start is None, t0=t0, far=6.0 * R, snap_times=snap_times,
+                fresh=start is None, t0=t0, far=FAR * R, snap_times=snap_times,
                 snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
@@ -253,10 +257,20 @@ def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
                                wall_time=time.perf_counter() - t_wall0, already_done=True)
 
 
+def box_half(scene: Scene) -> float:
+    """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and a
+    quarter of it for what ejecta travel in a chunk. The box is shrink-wrapped (boundary m), and
+    LAMMPS keeps the sub-domain cuts as fractions of it, so a box that grows during a chunk moves
+    the cut that `balance` set at the chunk's start: with a box of 3 radii, 7,424 atoms against
+    2,692 on 2 ranks at a chunk's end late in the 10k default impact; with this box, within 0.2 %
+    (docs/performance.md, "The cut that moved")."""
+    return 1.25 * FAR * 0.5 * scene.target.diameter
+
+
 def _continued(scene: Scene, ck: Checkpoint, out) -> SPHRun:
-    """The SPH run that continues from a saved state (box of 3 target radii, D^(1/3), the skin):
+    """The SPH run that continues from a saved state (:func:`box_half`, D^(1/3), the skin):
     a resumed run and, at every restart point, the running one (:func:`_restart_point`)."""
-    return continue_from(scene, ck, phase="fragmentation", workdir=out, box_half=1.5 * scene.target.diameter)
+    return continue_from(scene, ck, phase="fragmentation", workdir=out, box_half=box_half(scene))
 
 
 def _open_results(scene: Scene, results, start, t0, comm):
