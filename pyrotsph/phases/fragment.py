@@ -26,6 +26,15 @@ from ..scene import Scene
 from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physics_summary
 from .stabilize import stabilized_target
 
+#: the fewest steps between two restart points: a chunk (CHUNK_STEPS, or up to a snapshot time)
+#: ends with the diagnostics and snapshots; a chunk that ends at least RESTART_STEPS after the
+#: last restart point is one too, where far particles leave and the run continues in a new
+#: LAMMPS instance (_restart_point), whose set-up and hand-over cost about 80 ms at 10k on 2
+#: ranks. The chunks between go on in the same instance without a set-up. With a new instance
+#: at every chunk, the cd 0.2 run of the 10k default impact (about 130 steps per snapshot
+#: interval) spent 1.4-1.5 s of 12.5-13.2 s outside its LAMMPS runs; with 150-step instances
+#: 0.7-0.8 s (docs/performance.md, "Fewer instances")
+RESTART_STEPS = 150
 #: particles farther than FAR target radii from the target's centre of mass are taken out after
 #: each chunk (ballistic ejecta, SPHRun.remove_far)
 FAR = 6.0
@@ -178,6 +187,8 @@ class _Phase:
     st: dict | None = None  # the state at the last chunk's end (run.state(); None during a chunk's run)
     t_prev: float = 0.0
     t_ckpt: float = 0.0  # wall clock of the last checkpoint
+    restart_step: int = 0  # the step of the last restart point (where this LAMMPS instance began)
+    restart_due: bool = False  # the last chunk ended at a restart point (RESTART_STEPS)
 
     @property
     def T(self) -> float:
@@ -226,8 +237,10 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
     ph.st, st = st, None  # the loop keeps one state, in ph (a chunk drops it before its run)
+    ph.restart_step = run.step  # a start and a resume begin at a restart point
     while not _chunk(ph):
-        _restart_point(ph, ph.st)
+        if ph.restart_due:
+            _restart_point(ph, ph.st)
     return _finish(ph, ph.st, results)
 
 
@@ -258,13 +271,13 @@ def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
 
 
 def box_half(scene: Scene) -> float:
-    """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and a
-    quarter of it for what ejecta travel in a chunk. The box is shrink-wrapped (boundary m), and
+    """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and half
+    of it for what ejecta travel between two restart points (RESTART_STEPS). The box is shrink-wrapped (boundary m), and
     LAMMPS keeps the sub-domain cuts as fractions of it, so a box that grows during a chunk moves
     the cut that `balance` set at the chunk's start: with a box of 3 radii, 7,424 atoms against
     2,692 on 2 ranks at a chunk's end late in the 10k default impact; with this box, within 0.2 %
     (docs/performance.md, "The cut that moved")."""
-    return 1.25 * FAR * 0.5 * scene.target.diameter
+    return 1.5 * FAR * 0.5 * scene.target.diameter
 
 
 def _continued(scene: Scene, ck: Checkpoint, out) -> SPHRun:
@@ -288,8 +301,9 @@ def _open_results(scene: Scene, results, start, t0, comm):
 
 
 def _chunk(ph: _Phase) -> bool:
-    """One chunk up to the next snapshot time (or the end): far particles out, diagnostics,
-    snapshots; ph.st becomes the state at its end. Returns whether the phase is done."""
+    """One chunk up to the next snapshot time (or the end): diagnostics, snapshots and, at a
+    restart point (RESTART_STEPS after the last one, or the end), far particles out; ph.st
+    becomes the state at its end. Returns whether the phase is done."""
     run, T = ph.run, ph.T
     if ph.t_prev == ph.t0 and ph.fresh:
         ph.rows.append(run.diagnostics(ph.st, time.perf_counter() - ph.t_wall0))
@@ -308,14 +322,18 @@ def _chunk(ph: _Phase) -> bool:
     if left > 1e-12 * T and left <= 0.5 * CHUNK_STEPS * float(run.lmp.get_thermo("dt")):
         run.advance(CHUNK_STEPS, until=t_next)
     t = run.time
+    done = t >= T * (1 - 1e-12)
+    # decided from the step count since the last restart point, which a resumed run (it starts
+    # at one) counts the same way
+    ph.restart_due = done or run.step - ph.restart_step >= RESTART_STEPS
     st = run.state()
-    run.remove_far(st, ph.far)  # st: the particles left
+    if ph.restart_due:
+        run.remove_far(st, ph.far)  # st: the particles left
     ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
     _snapshot(ph, st)
     ph.bar.update(min(t, T) - min(ph.t_prev, T))
     ph.bar.set_postfix(step=run.step, dt=f"{ph.rows[-1]['dt']:.2e}")
     ph.t_prev = t
-    done = t >= T * (1 - 1e-12)
     if ph.comm.rank == 0 and (done or len(ph.rows) >= 50):
         ph.res.add_diagnostics(ph.rows)
         ph.rows = []
@@ -338,7 +356,7 @@ def _snapshot(ph: _Phase, st: dict):
 
 
 def _restart_point(ph: _Phase, st: dict):
-    """After every chunk: the state as a checkpoint holds it, written if output.checkpoint_every
+    """After a chunk at a restart point: the state as a checkpoint holds it, written if output.checkpoint_every
     wall seconds have passed; then the run continues from that state through the path a resumed
     run takes (a new LAMMPS instance that gets the saved state through the library, :func:`_continued`).
     So a run resumed from any checkpoint continues exactly as the uninterrupted run did, and the
@@ -351,6 +369,7 @@ def _restart_point(ph: _Phase, st: dict):
         ph.t_ckpt = time.perf_counter()
     ph.run.close()
     ph.run = _continued(ph.scene, ck, ph.out)
+    ph.restart_step = ph.run.step
 
 
 def _saved_state(ph: _Phase, st: dict, finished=False) -> Checkpoint:

@@ -168,9 +168,10 @@ def test_checkpoint_resume_continues_from_a_real_checkpoint(stabilized, tmp_path
     tmp, scene, p, info = stabilized
     sc = {d: replace(scene, output=replace(scene.output, dir=str(tmp_path / d), dump=False, checkpoint_every=1e-3))
           for d in "ab"}
-    # 10-step chunks (a checkpoint after each) in both runs: enough mid-run checkpoints in this
-    # short phase with the resolved impactor
+    # 10-step chunks, a restart point (and a checkpoint) at every second one, in both runs:
+    # enough mid-run checkpoints in this short phase with the resolved impactor
     monkeypatch.setattr("pyrotsph.phases.fragment.CHUNK_STEPS", 10)
+    monkeypatch.setattr("pyrotsph.phases.fragment.RESTART_STEPS", 20)
     full = run_fragmentation(sc["a"], progress=False, resume=False)
     with monkeypatch.context() as mp:
         interrupt_after(mp, 3)

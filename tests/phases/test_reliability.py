@@ -43,10 +43,12 @@ def interrupt_after(monkeypatch, n, module="pyrotsph.phases.fragment"):
 
 @pytest.fixture(autouse=True)
 def short_chunks(monkeypatch):
-    """10-step chunks in the fragmentation phase (a checkpoint after each): enough mid-run
-    checkpoints within the short fast scene now that its impactor is resolved (100 particles take
-    fewer, longer steps than the single particle did). Both runs of a comparison use them."""
+    """10-step chunks in the fragmentation phase, a restart point (and a checkpoint) at every
+    second one: enough mid-run checkpoints within the short fast scene now that its impactor is
+    resolved (100 particles take fewer, longer steps than the single particle did), and chunks
+    that go on in the same LAMMPS instance between them. Both runs of a comparison use them."""
     monkeypatch.setattr("pyrotsph.phases.fragment.CHUNK_STEPS", 10)
+    monkeypatch.setattr("pyrotsph.phases.fragment.RESTART_STEPS", 20)
 
 
 def reseal(f):
@@ -81,6 +83,8 @@ def far_resume(tmp_path_factory):
     radius); the resumed run."""
     tmp = tmp_path_factory.mktemp("far")
     scene = fast_scene(tmp)
+    chunks = pytest.MonkeyPatch()  # a restart point (and a checkpoint) at every chunk's end
+    chunks.setattr("pyrotsph.phases.fragment.RESTART_STEPS", 1)
     mp = pytest.MonkeyPatch()
     interrupt_after(mp, 2)
     with pytest.raises(Killed):
@@ -98,6 +102,7 @@ def far_resume(tmp_path_factory):
         f["state/v"][...] = v
         reseal(f)
     res = run_fragmentation(scene, progress=False, resume=True)
+    chunks.undo()
     return scene, res, t0, int(ids[i_imp]), int(ids[i_far])
 
 
