@@ -14,7 +14,7 @@ from ..frames import to_inertial
 from .lmp import create_atoms, integer, num, path_arg
 from ..particles import Particles, write_data
 from ..scene import Scene
-from .sph_setup import gather
+from .sph_setup import gather, gather_many
 
 #: per-atom quantities kept in snapshots/checkpoints: (name in the state dict, LAMMPS name)
 STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass", "rmass"),
@@ -182,10 +182,11 @@ class SPHRun:
         self.need_setup = False
 
     def state(self, inertial=True) -> dict:
-        out = {k: gather(self.lmp, n) for k, n in STATE_ARRAYS}
+        names = dict(STATE_ARRAYS)
         if self.lmp.numpy.extract_atom("i_nflaws") is not None:
-            for k in ("nflaws", "eps_min", "eps_max", "h_flaw"):
-                out[k] = gather(self.lmp, ("i_" if k == "nflaws" else "d_") + k)
+            names.update({k: ("i_" if k == "nflaws" else "d_") + k for k in ("nflaws", "eps_min", "eps_max", "h_flaw")})
+        got = gather_many(self.lmp, list(names.values()))
+        out = {k: got[n] for k, n in names.items()}
         if inertial and self.scene.target.frame == "corotating":
             out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
         return out
@@ -193,12 +194,13 @@ class SPHRun:
     def restart_arrays(self) -> dict:
         """What a continued run needs besides the state: D^(1/3) (exact damage; D = D13^3 is not
         invertible) and the gravity fix's per-atom cache (the field it holds), where they exist."""
-        out = {}
+        names = {}
         if self.lmp.numpy.extract_atom("d_D13") is not None:
-            out["D13"] = gather(self.lmp, "d_D13")
+            names["D13"] = "d_D13"
         if self.gravity_held() is not None:
-            out["gacc"] = gather(self.lmp, GRAVITY_CACHE)
-        return out
+            names["gacc"] = GRAVITY_CACHE
+        got = gather_many(self.lmp, list(names.values())) if names else {}
+        return {k: got[n] for k, n in names.items()}
 
     def gravity_held(self) -> dict | None:
         """The held gravity field's evaluation time [s], group atom count and potential energy

@@ -77,15 +77,38 @@ def gather(lmp, name: str) -> np.ndarray:
     """A per-atom quantity of all atoms, ordered by atom ID, on every rank.
 
     name: 'x', 'v', 'f', 'radius', 'rmass', 'type' or a pyrotsph array ('d_rho', 'd2_S', ...)."""
+    return gather_many(lmp, [name])[name]
+
+
+def gather_many(lmp, names) -> dict:
+    """Per-atom quantities {name: values of all atoms, ordered by atom ID} on every rank (names as
+    :func:`gather`'s): the IDs and their order once, then each array with one ``Allgatherv``
+    into its own buffer (no pickled copies: at 10k on 2 ranks, 15 arrays took 7 ms with a
+    pickled allgather of IDs and values for each)."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
     nlocal = lmp.extract_global("nlocal")
-    ids = np.array(lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
-    arr = lmp.numpy.extract_atom(name)
-    if arr is None:
-        raise KeyError(f"no per-atom quantity {name!r}")
-    arr = np.array(arr[:nlocal])
-    all_ids = np.concatenate(comm.allgather(ids))
-    all_arr = np.concatenate(comm.allgather(arr))
-    return all_arr[np.argsort(all_ids, kind="stable")]
+    counts = np.asarray(comm.allgather(int(nlocal)), dtype=np.int64)
+    ids = np.ascontiguousarray(lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
+    order = np.argsort(_allgatherv(comm, ids, counts), kind="stable")
+    out = {}
+    for name in names:
+        arr = lmp.numpy.extract_atom(name)
+        if arr is None:
+            raise KeyError(f"no per-atom quantity {name!r}")
+        out[name] = _allgatherv(comm, np.ascontiguousarray(arr[:nlocal]), counts)[order]
+    return out
+
+
+def _allgatherv(comm, local: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The ranks' rows of `local` (counts[r] rows on rank r), concatenated in rank order."""
+    row = int(np.prod(local.shape[1:], dtype=np.int64))
+    out = np.empty((int(counts.sum()),) + local.shape[1:], dtype=local.dtype)
+    if comm.size == 1:
+        out[...] = local
+        return out
+    n = [int(c) * row for c in counts]
+    displs = [0] + list(np.cumsum(n[:-1], dtype=np.int64).tolist())
+    comm.Allgatherv(local.reshape(-1), [out.reshape(-1), (n, displs)])
+    return out
