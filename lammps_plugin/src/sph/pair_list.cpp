@@ -59,13 +59,38 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   std::nth_element(hq_.begin(), hq_.begin() + iq, hq_.end());
   const double hs = hq_[iq];
   double hmax = 0.0, lo[3] = {x[0][0], x[0][1], x[0][2]}, hi[3] = {lo[0], lo[1], lo[2]};
+  double hloc = 0.0, llo[3] = {0.0, 0.0, 0.0}, lhi[3] = {0.0, 0.0, 0.0};
   for (int i = 0; i < nall; i++) {
     hmax = std::fmax(hmax, h[i]);
     for (int k = 0; k < 3; k++) {
       lo[k] = std::fmin(lo[k], x[i][k]);
       hi[k] = std::fmax(hi[k], x[i][k]);
     }
+    if (i < nlocal) {
+      hloc = std::fmax(hloc, h[i]);
+      for (int k = 0; k < 3; k++) {
+        llo[k] = i == 0 ? x[i][k] : std::fmin(llo[k], x[i][k]);
+        lhi[k] = i == 0 ? x[i][k] : std::fmax(lhi[k], x[i][k]);
+      }
+    }
   }
+  // A ghost farther from the local atoms' bounding box than its h + the largest local h + skin
+  // has no pair here (pairs of two ghosts are left out): it is left out of the cells, so it
+  // neither scans a stencil nor is met as a candidate. The ghost cutoff is 2 hcap + skin, about
+  // twice the reach of most pairs, so that is about half of the ghosts. The grid and the classes
+  // are those of all atoms, and the kept atoms keep their order: the lists are the same, entry
+  // for entry.
+  auto reaches_local = [&](int i) {
+    if (i < nlocal) return true;
+    if (nlocal == 0) return false;
+    double d2 = 0.0;
+    for (int k = 0; k < 3; k++) {
+      const double d = std::fmax(0.0, std::fmax(llo[k] - x[i][k], x[i][k] - lhi[k]));
+      d2 += d * d;
+    }
+    const double r = h[i] + hloc + skin;
+    return d2 <= r * r;
+  };
   // Cells: rows along z, the fastest axis of the lattices' index order (x slowest), so that a
   // list, visited row by row, meets its atoms nearly in index order, as LAMMPS's own does; the
   // pair loop's reads of atom j are then nearly sequential (an order of cubic cells cost it
@@ -91,19 +116,24 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   key_.resize(nall);
   idx_.resize(nall);
   uint64_t kmax = 0;
+  int nkeep = 0;
   for (int i = 0; i < nall; i++) {
-    key_[i] = uint64_t(cell(x[i][0], 0)) * YZ + uint64_t(cell(x[i][1], 1)) * Z + uint64_t(cell(x[i][2], 2));
-    idx_[i] = i;
-    kmax = std::max(kmax, key_[i]);
+    if (!reaches_local(i)) continue;
+    key_[nkeep] = uint64_t(cell(x[i][0], 0)) * YZ + uint64_t(cell(x[i][1], 1)) * Z + uint64_t(cell(x[i][2], 2));
+    idx_[nkeep] = i;
+    kmax = std::max(kmax, key_[nkeep]);
+    nkeep++;
   }
+  key_.resize(nkeep);
+  idx_.resize(nkeep);
   radix_sort(key_, idx_, key2_, idx2_, kmax);
 
   // the sorted atoms (x, y, z, h), their flags, and the occupied cells
-  pos_.resize(4 * static_cast<std::size_t>(nall));
-  flag_.resize(nall);
+  pos_.resize(4 * static_cast<std::size_t>(nkeep));
+  flag_.resize(nkeep);
   ckey_.clear();
   cstart_.clear();
-  for (int p = 0; p < nall; p++) {
+  for (int p = 0; p < nkeep; p++) {
     const int i = idx_[p];
     double *r = &pos_[4 * static_cast<std::size_t>(p)];
     r[0] = x[i][0];
@@ -117,7 +147,7 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
     }
   }
   const int m = static_cast<int>(ckey_.size());
-  cstart_.push_back(nall);
+  cstart_.push_back(nkeep);
   // the rows' first occupied cells (rows by x, then y, cells in a row by z): row r's cells are
   // ckey_[rowfirst_[r] .. rowfirst_[r + 1]). The table is dense, so only while it is at most
   // max(4 nall, 4096) rows; beyond (a far atom spreads the grid) a row is found by bisection.
@@ -208,7 +238,7 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   }
   // large atoms: every small partner, and the large ones after them in sorted order, within a
   // stencil of their own reach h_i + max h + skin
-  for (int p = 0; p < nall; p++) {
+  for (int p = 0; p < nkeep; p++) {
     if (!(F[p] & LARGE)) continue;
     const double *ri = P + 4 * static_cast<std::size_t>(p);
     const double R = ri[3] + hmax + skin;
