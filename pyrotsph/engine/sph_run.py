@@ -21,6 +21,12 @@ STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass",
                 ("h", "radius"), ("rho", "d_rho"), ("e", "d_e"), ("S", "d2_S"), ("D", "d_D"),
                 ("p", "d_p"))
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
+#: a run of an instance that did not set up (pre no) sets up again when the largest h has passed
+#: SETUP_AT of the cap its last set-up gave (hcap = commands.HGROW x the largest h then: the
+#: integrator holds h at hcap, the neighbour and ghost reach are set for it). A new instance at
+#: every chunk, as the phases had it, left the largest h at 1/HGROW = 0.5 of the cap at each
+#: chunk's start; 0.6 leaves room for a growth of 1.67x within a chunk
+SETUP_AT = 0.6
 #: the gravity fix's per-atom cache of the field it holds (fix rotsph/gravity with `reuse`)
 GRAVITY_CACHE = "d2_rotsph_gacc_gravity"
 #: the neighbour skin over the largest h: 0.2 took 5.8-6.2 s against 0.3's 6.2-7.0 s for the 10k
@@ -115,6 +121,7 @@ class SPHRun:
             self.lmp.command(c)
         self._set_atoms(p, restore or {})  # arrays the pair style and fixes create (d_D13)
         self.need_setup = True
+        self._hcap = 0.0  # [m] the h cap of the last set-up (commands.HGROW x the largest h then)
         self._pe_removed = 0.0  # [J] of the particles removed since the gravity fix's last set-up
         self.escaped: list[dict] = []
         self._e0, self._warned = None, False  # first total energy of this run; warned once
@@ -164,22 +171,35 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
+        hmax = self.max_h()
+        if hmax > SETUP_AT * self._hcap:  # (decided from the state: a resumed run decides the same)
+            self.need_setup = True
         if self.need_setup and self._collections is not None:
             # each set-up sets hcap anew from the current max h: the collections must reach it
             bounds = commands.size_collections(gather(self.lmp, "radius"))
             if bounds != self._collections:
                 self._collections = bounds
                 self.lmp.command(commands.collections(bounds))
-        # one set-up per instance (forces, neighbour lists, gravity, first time step), or after
-        # atoms were deleted: the phases continue from their saved state after every chunk in a
-        # new instance (checkpoint.continue_from), so a run resumed at a chunk boundary sums its
-        # neighbours in the same order as an uninterrupted run, on any number of ranks
-        # (bit-identical resumes). A second set-up of the same state would only repeat the
-        # first (at 10k, 55 ms: five steps' worth)
+        # a set-up (forces, neighbour lists, gravity, first time step, hcap) at an instance's
+        # first run, after atoms were deleted, or when h nears the cap (SETUP_AT): the phases
+        # continue from their saved state at restart points in a new instance
+        # (checkpoint.continue_from), so a run resumed there sums its neighbours in the same
+        # order as an uninterrupted run, on any number of ranks (bit-identical resumes). A
+        # second set-up of the same state would only repeat the first (at 10k, 55 ms: five
+        # steps' worth)
         self.lmp.command(f"run {integer(steps)} pre {'yes' if self.need_setup else 'no'} post no")
         if self.need_setup:
             self._pe_removed = 0.0  # the set-up evaluated the gravity of the particles left
+            self._hcap = commands.HGROW * hmax
         self.need_setup = False
+
+    def max_h(self) -> float:
+        """The largest h [m] of all atoms."""
+        from mpi4py import MPI
+
+        n = self.lmp.extract_global("nlocal")
+        local = float(np.max(self.lmp.numpy.extract_atom("radius")[:n])) if n else 0.0
+        return float(self.comm.allreduce(local, op=MPI.MAX))
 
     def state(self, inertial=True) -> dict:
         names = dict(STATE_ARRAYS)

@@ -27,10 +27,11 @@ from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physic
 from .stabilize import stabilized_target
 
 #: the fewest steps between two restart points: a chunk (CHUNK_STEPS, or up to a snapshot time)
-#: ends with the diagnostics and snapshots; a chunk that ends at least RESTART_STEPS after the
-#: last restart point is one too, where far particles leave and the run continues in a new
+#: ends with far particles out, the diagnostics and snapshots; a chunk that ends at least
+#: RESTART_STEPS after the last restart point is one too, where the run continues in a new
 #: LAMMPS instance (_restart_point), whose set-up and hand-over cost about 80 ms at 10k on 2
-#: ranks. The chunks between go on in the same instance without a set-up. With a new instance
+#: ranks. The chunks between go on in the same instance, with a set-up only where particles
+#: were removed or h outgrew SPHRun's bound (sph_run.SETUP_AT). With a new instance
 #: at every chunk, the cd 0.2 run of the 10k default impact (about 130 steps per snapshot
 #: interval) spent 1.4-1.5 s of 12.5-13.2 s outside its LAMMPS runs; with 150-step instances
 #: 0.7-0.8 s (docs/performance.md, "Fewer instances")
@@ -272,12 +273,12 @@ def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
 
 def box_half(scene: Scene) -> float:
     """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and half
-    of it for what ejecta travel between two restart points (RESTART_STEPS). The box is shrink-wrapped (boundary m), and
+    of it for what ejecta travel in a chunk. The box is shrink-wrapped (boundary m), and
     LAMMPS keeps the sub-domain cuts as fractions of it, so a box that grows during a chunk moves
     the cut that `balance` set at the chunk's start: with a box of 3 radii, 7,424 atoms against
     2,692 on 2 ranks at a chunk's end late in the 10k default impact; with this box, within 0.2 %
     (docs/performance.md, "The cut that moved")."""
-    return 1.5 * FAR * 0.5 * scene.target.diameter
+    return 1.25 * FAR * 0.5 * scene.target.diameter
 
 
 def _continued(scene: Scene, ck: Checkpoint, out) -> SPHRun:
@@ -301,9 +302,9 @@ def _open_results(scene: Scene, results, start, t0, comm):
 
 
 def _chunk(ph: _Phase) -> bool:
-    """One chunk up to the next snapshot time (or the end): diagnostics, snapshots and, at a
-    restart point (RESTART_STEPS after the last one, or the end), far particles out; ph.st
-    becomes the state at its end. Returns whether the phase is done."""
+    """One chunk up to the next snapshot time (or the end): far particles out, diagnostics,
+    snapshots, and whether it ends at a restart point (ph.restart_due: RESTART_STEPS after the
+    last one, or the end); ph.st becomes the state at its end. Returns whether the phase is done."""
     run, T = ph.run, ph.T
     if ph.t_prev == ph.t0 and ph.fresh:
         ph.rows.append(run.diagnostics(ph.st, time.perf_counter() - ph.t_wall0))
@@ -327,8 +328,8 @@ def _chunk(ph: _Phase) -> bool:
     # at one) counts the same way
     ph.restart_due = done or run.step - ph.restart_step >= RESTART_STEPS
     st = run.state()
-    if ph.restart_due:
-        run.remove_far(st, ph.far)  # st: the particles left
+    # removed at once (the next run of this instance sets up again for the particles left)
+    run.remove_far(st, ph.far)  # st: the particles left
     ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
     _snapshot(ph, st)
     ph.bar.update(min(t, T) - min(ph.t_prev, T))
