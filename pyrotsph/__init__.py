@@ -13,15 +13,6 @@ used, so ``import pyrotsph`` stays light)::
 ``load_scene`` (:mod:`pyrotsph.scene`), ``run_experiment`` and ``analyse``
 (:mod:`pyrotsph.experiment`), ``load`` and ``Results`` (:mod:`pyrotsph.outputs`), ``new_lammps``.
 """
-import os as _os
-import sys as _sys
-
-# One BLAS thread per process, unless the user chose: the ranks of a run already fill the cores,
-# and OpenBLAS's idle threads spin after each call (0.6 % of a 2-rank run's CPU on 2 cores, taken
-# from the ranks). Only before numpy is first imported, which reads it then.
-if "numpy" not in _sys.modules:
-    _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 from . import _compat
 from .engine._mpi import preload_mpi
 from .engine._plugin import plugin_dir, plugin_path
