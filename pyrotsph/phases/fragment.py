@@ -31,10 +31,9 @@ from .stabilize import stabilized_target
 #: RESTART_STEPS after the last restart point is one too, where the run continues in a new
 #: LAMMPS instance (_restart_point), whose set-up and hand-over cost about 80 ms at 10k on 2
 #: ranks. The chunks between go on in the same instance, with a set-up only where particles
-#: were removed or h outgrew SPHRun's bound (sph_run.SETUP_AT). With a new instance
-#: at every chunk, the cd 0.2 run of the 10k default impact (about 130 steps per snapshot
-#: interval) spent 1.4-1.5 s of 12.5-13.2 s outside its LAMMPS runs; with 150-step instances
-#: 0.7-0.8 s (docs/performance.md, "Fewer instances")
+#: were removed or h outgrew SPHRun's bound (sph_run.SETUP_AT). With a new instance at every
+#: chunk, the cd 0.2 run of the 10k default impact spent 1.22-1.29 s outside its LAMMPS runs on
+#: 2 ranks, with restart points 150 steps apart 0.84-0.86 s (docs/performance.md, "The 2-rank run")
 RESTART_STEPS = 150
 #: particles farther than FAR target radii from the target's centre of mass are taken out after
 #: each chunk (ballistic ejecta, SPHRun.remove_far)
@@ -272,12 +271,12 @@ def _already_done(scene: Scene, start, results, t_wall0) -> FragmentationResult:
 
 
 def box_half(scene: Scene) -> float:
-    """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and half
-    of it for what ejecta travel in a chunk. The box is shrink-wrapped (boundary m), and
+    """The fragmentation box's half-width [m]: the far-removal sphere (FAR target radii) and a
+    quarter of it for what ejecta travel in a chunk. The box is shrink-wrapped (boundary m), and
     LAMMPS keeps the sub-domain cuts as fractions of it, so a box that grows during a chunk moves
     the cut that `balance` set at the chunk's start: with a box of 3 radii, 7,424 atoms against
     2,692 on 2 ranks at a chunk's end late in the 10k default impact; with this box, within 0.2 %
-    (docs/performance.md, "The cut that moved")."""
+    (docs/performance.md, "The 2-rank run")."""
     return 1.25 * FAR * 0.5 * scene.target.diameter
 
 
@@ -357,8 +356,8 @@ def _snapshot(ph: _Phase, st: dict):
 
 
 def _restart_point(ph: _Phase, st: dict):
-    """After a chunk at a restart point: the state as a checkpoint holds it, written if output.checkpoint_every
-    wall seconds have passed; then the run continues from that state through the path a resumed
+    """After a chunk at a restart point: the state as a checkpoint holds it, written if
+    output.checkpoint_every wall seconds have passed; then the run continues from that state through the path a resumed
     run takes (a new LAMMPS instance that gets the saved state through the library, :func:`_continued`).
     So a run resumed from any checkpoint continues exactly as the uninterrupted run did, and the
     trajectory does not depend on when the checkpoints were written (docs/output.md)."""

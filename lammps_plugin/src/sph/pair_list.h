@@ -8,9 +8,10 @@
 // h <= h_s (the 99th percentile of h) is met once, from the first in cell order, in a half
 // stencil; an atom with a larger h finds its pairs with smaller ones, and with larger ones
 // after it, in a stencil of its own reach. Pairs of two ghosts are left out (neither atom's
-// sums are kept on this rank), and so are the ghosts out of reach of every local atom. The cells are rows along z, the fastest axis of the lattices'
-// index order: a list then meets its atoms nearly in index order, as LAMMPS's own does, and
-// the pair loop reads its j atoms nearly in sequence.
+// sums are kept on this rank), and so are the ghosts out of reach of every local atom. The
+// cells are rows along z, the fastest axis of the lattices' index order: a list then meets its
+// atoms nearly in index order, as LAMMPS's own does, and the pair loop reads its j atoms nearly
+// in sequence.
 #ifndef PYROTSPH_PAIR_LIST_H
 #define PYROTSPH_PAIR_LIST_H
 
