@@ -40,3 +40,20 @@ def test_one_vs_two_ranks_same_state(tmp_path):
         # over 40 steps of a strongly nonlinear problem
         print(f"{k}: {err:.3g}")
         assert err < 1e-9, f"{k}: max relative difference {err:.3g} between 1 and 2 ranks"
+
+
+@pytest.mark.mpi
+def test_gather_many_orders_by_id_on_every_rank_with_an_empty_rank(tmp_path):
+    """gather_many (one Allgatherv per array) gives every rank every atom's values in ID order,
+    also when a rank holds no atom."""
+    script = os.path.join(HERE, "gather_ranks.py")
+    mpirun(script, tmp_path / "g", np_=2)
+    parts = [np.load(tmp_path / f"g_{r}.npz") for r in (0, 1)]
+    assert sorted(int(p["nlocal"]) for p in parts) == [0, 257]  # one rank empty
+    d = parts[0]
+    order = np.argsort(d["ids"])
+    for p in parts:
+        assert np.array_equal(p["id"], np.arange(1, 258))
+        assert np.array_equal(p["x"], d["x_in"][order]) and np.array_equal(p["one"], p["x"])
+        assert np.array_equal(p["type"], d["types_in"][order])
+        assert np.array_equal(p["d2S"], np.arange(1, 258)[:, None] * np.arange(1, 7.0))
