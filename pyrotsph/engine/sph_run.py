@@ -22,8 +22,8 @@ STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass",
                 ("p", "d_p"))
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
 #: a run of an instance that did not set up (pre no) sets up again when the largest h has passed
-#: SETUP_AT of the cap its last set-up gave (hcap = commands.HGROW x the largest h then: the
-#: integrator holds h at hcap, the neighbour and ghost reach are set for it). A new instance at
+#: SETUP_AT of the cap its last set-up gave (fix rotsph/integrate's vector element 11: hgrow x the
+#: largest h then; the integrator holds h at it, the neighbour and ghost reach are set for it). A new instance at
 #: every chunk, as the phases had it, left the largest h at 1/HGROW = 0.5 of the cap at each
 #: chunk's start; 0.6 leaves room for a growth of 1.67x within a chunk
 SETUP_AT = 0.6
@@ -121,7 +121,6 @@ class SPHRun:
             self.lmp.command(c)
         self._set_atoms(p, restore or {})  # arrays the pair style and fixes create (d_D13)
         self.need_setup = True
-        self._hcap = 0.0  # [m] the h cap of the last set-up (commands.HGROW x the largest h then)
         self._pe_removed = 0.0  # [J] of the particles removed since the gravity fix's last set-up
         self.escaped: list[dict] = []
         self._e0, self._warned = None, False  # first total energy of this run; warned once
@@ -171,9 +170,8 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
-        hmax = self.max_h()
-        if hmax > SETUP_AT * self._hcap:  # (decided from the state: a resumed run decides the same)
-            self.need_setup = True
+        if not self.need_setup and self.max_h() > SETUP_AT * self.fix_vector("integrate", 10):
+            self.need_setup = True  # (decided from the state: a resumed run decides the same)
         if self.need_setup and self._collections is not None:
             # each set-up sets hcap anew from the current max h: the collections must reach it
             bounds = commands.size_collections(gather(self.lmp, "radius"))
@@ -190,7 +188,6 @@ class SPHRun:
         self.lmp.command(f"run {integer(steps)} pre {'yes' if self.need_setup else 'no'} post no")
         if self.need_setup:
             self._pe_removed = 0.0  # the set-up evaluated the gravity of the particles left
-            self._hcap = commands.HGROW * hmax
         self.need_setup = False
 
     def max_h(self) -> float:

@@ -315,9 +315,10 @@ def _chunk(ph: _Phase) -> bool:
     t_next = min(T, ph.snap_times[ph.snap_next]) if ph.snap_next < len(ph.snap_times) else T
     run.advance(CHUNK_STEPS, until=t_next)
     # a remainder of up to half a chunk (at the time step the run goes on with) is run in the same
-    # instance: as a chunk of its own it would carry a whole instance's set-up (at 10k, 60 ms: the
-    # last 18 steps of the default SPH phase cost 1.2-1.5x the phase's average per particle-step).
-    # Decided from the state, so a resumed run decides the same
+    # chunk: as a chunk of its own it could end at a restart point and carry a whole instance's
+    # set-up for a few steps (at 10k, 60 ms: the last 18 steps of the default SPH phase cost
+    # 1.2-1.5x the phase's average per particle-step). Decided from the state, so a resumed run
+    # decides the same
     left = t_next - run.time
     if left > 1e-12 * T and left <= 0.5 * CHUNK_STEPS * float(run.lmp.get_thermo("dt")):
         run.advance(CHUNK_STEPS, until=t_next)

@@ -36,6 +36,7 @@ def run(p, mode, steps, omega=0.0):
     lmp.command(f"run {steps}")
     out = {k: gather(lmp, k) for k in KEYS}
     out["forced"], out["spared"] = lmp.extract_fix("integrate", 0, 1, 4), lmp.extract_fix("integrate", 0, 1, 9)
+    out["hcap"] = lmp.extract_fix("integrate", 0, 1, 10)  # the run's h cap [m]
     lmp.close()
     return out
 
@@ -67,6 +68,8 @@ def test_a_body_in_flight_rebuilds_nothing():
     print(f"\nforced rebuilds: absolute {a['forced']:g}, relative {r['forced']:g} (spared {r['spared']:g})")
     assert a["forced"] >= 30 and r["forced"] == 0 and r["spared"] >= 90
     assert_same_state(a, r, 1e-9)
+    # the cap the run's set-up gave: the pair style's default hgrow 2 x the largest h then (1.3 m)
+    assert a["hcap"] == r["hcap"] == 2.0 * 1.3
 
 
 def test_a_collision_gives_the_same_state_with_fewer_builds():

@@ -39,7 +39,7 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
   next_reneighbor = -1;
   scalar_flag = 1;
   vector_flag = 1;
-  size_vector = 10;
+  size_vector = 11;
   comm_forward = PyroSPH::RENEIGH_RECORD;
   extscalar = 0;
   extvector = 0;
@@ -538,6 +538,7 @@ double FixRotSPHIntegrate::compute_vector(int n)
     case 7: return deriv_q;
     case 8: return dt_div;
     case 9: return (double) nspared;
+    case 10: return pair ? pair->h_cap() : 0.0;
     case 5: {
       double loc = (double) nclamped, all;
       MPI_Allreduce(&loc, &all, 1, MPI_DOUBLE, MPI_SUM, world);
