@@ -15,6 +15,48 @@ for _sub in ("sph", "gravity", "phases", "family", "studies"):
         sys.path.append(_p)
 
 
+def kill_tree(pid: int, timeout: float = 30.0):
+    """kill -9 of a process and every process below it, then wait until they are gone. MPICH's
+    hydra starts its proxy and each rank in a session of its own, so a SIGKILL to mpirun's
+    process group leaves the ranks running until the proxy notices: long enough, near a phase's
+    end, to finish the phase after the "kill"."""
+    import signal
+    import time
+
+    def children():
+        kids = {}
+        for d in os.listdir("/proc"):
+            if d.isdigit():
+                try:
+                    with open(f"/proc/{d}/stat") as f:
+                        ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                except (OSError, IndexError, ValueError):
+                    continue
+                kids.setdefault(ppid, []).append(int(d))
+        return kids
+
+    kids, tree, todo = children(), [], [pid]
+    while todo:
+        q = todo.pop()
+        tree.append(q)
+        todo += kids.get(q, [])
+    for q in reversed(tree):  # the ranks first
+        try:
+            os.kill(q, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    t0 = time.monotonic()
+    for q in tree:
+        while time.monotonic() - t0 < timeout:
+            try:
+                with open(f"/proc/{q}/stat") as f:
+                    if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                        break  # dead, not yet reaped
+            except OSError:
+                break
+            time.sleep(0.01)
+
+
 @pytest.fixture
 def lmp():
     """A fresh LAMMPS instance with the pyrotsph plugin (1 rank), closed afterwards."""

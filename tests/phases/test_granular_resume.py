@@ -3,7 +3,6 @@ with the contact histories) from which a stopped or killed run continues to the 
 answer bit for bit, damaged checkpoints, the history on disk, the end-of-phase line."""
 import csv
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -11,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import REPO, damaged_versions
+from conftest import REPO, damaged_versions, kill_tree
 from pyrotsph.phases.granular import run_granular
 from pyrotsph.phases.nbody import fragment_cloud, load_result
 from pyrotsph.scene import Granular
@@ -97,7 +96,7 @@ def test_kill_minus_9_then_resume(tmp_path):
         time.sleep(0.05)
     time.sleep(0.3)
     assert p.poll() is None, "the run ended before it could be killed"
-    os.killpg(p.pid, signal.SIGKILL)
+    kill_tree(p.pid)
     p.wait(timeout=30)
     assert not out.exists() and ck.exists()
     r = subprocess.run(cmd(str(ck), str(out)), check=True, capture_output=True, text=True, timeout=300, env=env)

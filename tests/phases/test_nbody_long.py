@@ -5,7 +5,6 @@ NBodyJob), the automatic length, convergence in the step, checkpoints (resume = 
 also after kill -9 of a 2-rank run) and result files.
 """
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -15,7 +14,7 @@ import pytest
 
 from pyrotsph.phases.handoff import Spheres
 from pyrotsph.phases.nbody import (default_length, fragment_cloud, load_result, run_reaccumulation, save_result)
-from conftest import REPO, damaged_versions
+from conftest import REPO, damaged_versions, kill_tree
 
 HERE = os.path.join(REPO, "tests", "scripts")  # the helper scripts run under mpirun
 G, RHO = 6.674e-11, 2700.0
@@ -222,7 +221,7 @@ def test_kill_minus_9_of_a_two_rank_run_then_resume(tmp_path):
         time.sleep(0.05)
     time.sleep(0.2)  # a moment into the phase, past the first checkpoint
     assert p.poll() is None, "the run ended before it could be killed"
-    os.killpg(p.pid, signal.SIGKILL)
+    kill_tree(p.pid)
     p.wait(timeout=30)
     assert not out.exists() and ck.exists()
     r = subprocess.run(cmd(str(ck), str(out)), check=True, capture_output=True, text=True, timeout=300)

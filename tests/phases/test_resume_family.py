@@ -7,7 +7,6 @@ and velocities differed in every run; the issue's 3,000-particle case ended at M
 """
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -16,9 +15,11 @@ import h5py
 import numpy as np
 import pytest
 
+from conftest import kill_tree
+
 # a tiny version of the issue's scene: a 10 km target (600 particles, P = 3 h) hit at Q/Q*_D = 1, no
 # stabilisation, a short fragmentation phase in 8 snapshot intervals (chunks of <= 50 steps), a
-# checkpoint after every chunk, 1,800 s of N-body
+# checkpoint at every restart point, 1,800 s of N-body
 SCENE = """
 name = "kill_family"
 [target]
@@ -52,7 +53,7 @@ def start(cwd):
     with open(os.path.join(cwd, "scene.toml"), "w") as f:
         f.write(SCENE)
     log = open(os.path.join(cwd, f"stdout_{time.monotonic_ns()}.txt"), "w+")
-    # a session of its own: SIGKILL to its process group reaches mpirun and both ranks
+    # a session of its own; kill_tree kills mpirun, its proxy and both ranks
     return subprocess.Popen(CMD, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log
 
 
@@ -97,7 +98,7 @@ def test_kill_9_in_the_fragmentation_phase_then_rerun_gives_the_same_family(tmp_
     while checkpoint_time(ck) < T_KILL:  # a checkpoint after T_KILL: kill at once
         assert p.poll() is None and time.time() - t0 < 120, "the run ended before it could be killed"
         time.sleep(0.01)
-    os.killpg(p.pid, signal.SIGKILL)
+    kill_tree(p.pid)
     p.wait(timeout=30)
     log.close()
     with h5py.File(ck) as f:  # killed in the fragmentation phase, after a checkpoint

@@ -1,7 +1,7 @@
 """Kill test of one SPH phase: kill_resume.py PHASE TMPDIR [SEED]   (PHASE: stabilize | fragment)
 
 1. `mpirun -np 2 pyrotsph PHASE scene.toml` uninterrupted (in TMPDIR/ref);
-2. the same command in TMPDIR/kill, killed with SIGKILL (mpirun and both ranks) at a random
+2. the same command in TMPDIR/kill, killed with SIGKILL (mpirun, its proxy and both ranks) at a random
    moment after its first checkpoint and before its end;
 3. the same command again in TMPDIR/kill: it must resume from the checkpoint;
 4. the results of 1 and 3 compared: bit for bit (exit 0), else exit 1 with the arrays that
@@ -17,13 +17,15 @@ is made 4x longer, and the reference run is run again, up to twice.
 """
 import os
 import random
-import signal
 import subprocess
 import sys
 import time
 
 import h5py
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/
+from conftest import kill_tree  # noqa: E402
 
 PHASE, TMP = sys.argv[1], os.path.abspath(sys.argv[2])
 SEED = int(sys.argv[3]) if len(sys.argv) > 3 else random.randrange(10**6)
@@ -78,7 +80,7 @@ def start(cwd, length):
     with open(os.path.join(cwd, "scene.toml"), "w") as f:
         f.write(SCENE.format(length=length))
     log = open(os.path.join(cwd, f"stdout_{time.monotonic_ns()}.txt"), "w")
-    # a session of its own: SIGKILL to its process group reaches mpirun and both ranks
+    # a session of its own (kill_tree kills every process below mpirun)
     return subprocess.Popen(CMD, cwd=cwd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log
 
 
@@ -134,10 +136,7 @@ def kill_once(length, rng):
             delay = rng.uniform(0.0, 0.6 / 2**attempt) * max(wall_ref - t_ck, 0.2)
             time.sleep(delay)
             alive = p.poll() is None
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:  # it ended between the poll and the kill
-                alive = False
+            kill_tree(p.pid)  # mpirun, the proxy and both ranks (each in a session of its own)
             p.wait()
             # killed after the phase's end but before the process exited: nothing left to resume
             # (stabilisation: the cache written and the checkpoint it supersedes removed, or about to be)
