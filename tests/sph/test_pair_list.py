@@ -36,7 +36,7 @@ def cloud(n=1500, seed=7):
     return Particles(x=x, m=2700.0 * 0.9, h=h, rho=rho, v=v)
 
 
-def run(tmp_path, np_, mode, steps=20, far=False, half=60.0):
+def run(tmp_path, np_, mode, steps=20, far=False, half=60.0, tag=""):
     """The cloud (and, far=True, two particles 1e6 m away) in a box of +-half [m]."""
     name = f"cloud{'_far' if far else ''}_{half:g}"
     data = tmp_path / f"{name}.data"
@@ -46,7 +46,7 @@ def run(tmp_path, np_, mode, steps=20, far=False, half=60.0):
             p = Particles.concat([p, Particles(x=np.array([[9.0e5, -3.0e5, 7.0e5], [-8.0e5, 6.0e5, -9.0e5]]),
                                                m=2700.0 * 0.9, h=np.array([1.0, 2.0]), rho=2700.0)])
         write_data(str(data), p, [-half] * 3, [half] * 3, ntypes=1)
-    out = tmp_path / f"{mode}_{np_}_{name}.npz"
+    out = tmp_path / f"{mode}_{np_}_{name}{tag}.npz"
     mpirun(os.path.join(HERE, "pair_list_run.py"), data, out, steps, mode, np_=np_)
     return dict(np.load(out))
 
@@ -84,3 +84,18 @@ def test_far_particles_neither_blow_up_the_grid_nor_change_the_pairs(tmp_path):
         assert max(err.values()) < 1e-11, (np_, err)
         # alone, the far ones keep their speed (no pair force reaches them)
         assert np.array_equal(b["v"][n:], np.zeros((2, 3)))
+
+
+@pytest.mark.mpi
+def test_the_vector_candidate_test_gives_the_scalar_ones_state_bit_for_bit(tmp_path, monkeypatch):
+    """The list's candidate test runs 8 candidates at a time where the CPU has AVX-512
+    (pair_list.cpp, scan8) and one at a time elsewhere (PYROTSPH_NO_AVX512=1 forces that). Both
+    keep the same pairs in the same order, so the state is the same to the bit, on 1 and 2 ranks.
+    (Where the CPU has no AVX-512, both runs take the scalar path.)"""
+    for np_ in (1, 2):
+        vec = run(tmp_path, np_, "own")
+        monkeypatch.setenv("PYROTSPH_NO_AVX512", "1")
+        scalar = run(tmp_path, np_, "own", tag="_scalar")
+        monkeypatch.delenv("PYROTSPH_NO_AVX512")
+        for k in KEYS:
+            assert np.array_equal(vec[k], scalar[k]), (np_, k)

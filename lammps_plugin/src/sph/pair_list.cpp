@@ -5,6 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#define PYROTSPH_SCAN_AVX512 1
+#endif
 
 
 namespace PyroSPH {
@@ -41,6 +46,46 @@ void radix_sort(std::vector<uint64_t> &k, std::vector<int> &v, std::vector<uint6
     v.swap(v2);
   }
 }
+// The candidate test of PairList::build, 8 candidates at a time (AVX-512: the pairs' indices
+// compressed in register, then stored whole, so `out` needs 8 entries of room past the pairs).
+// The same test as the scalar loop, the same pairs in the same order; a candidate at exactly
+// the cut can differ by round-off (FMA), and such a pair is a skin pair either way (r > h_i + h_j).
+#ifdef PYROTSPH_SCAN_AVX512
+__attribute__((target("avx512f,avx512vl"))) int *scan8(const double *X, const double *Yc, const double *Zc,
+                                                        const double *H, const int *F, const int *I, int q0,
+                                                        int q1, double xi, double yi, double zi, double hsk,
+                                                        int skip, int *out)
+{
+  const __m512d vx = _mm512_set1_pd(xi), vy = _mm512_set1_pd(yi), vz = _mm512_set1_pd(zi),
+                vh = _mm512_set1_pd(hsk);
+  const __m256i vskip = _mm256_set1_epi32(skip);
+  for (int q = q0; q < q1; q += 8) {
+    // the last 8 or fewer: masked loads (nothing is read past q1)
+    const __mmask8 in = q1 - q >= 8 ? __mmask8(0xff) : __mmask8((1u << (q1 - q)) - 1u);
+    const __m512d dx = _mm512_sub_pd(vx, _mm512_maskz_loadu_pd(in, X + q));
+    const __m512d dy = _mm512_sub_pd(vy, _mm512_maskz_loadu_pd(in, Yc + q));
+    const __m512d dz = _mm512_sub_pd(vz, _mm512_maskz_loadu_pd(in, Zc + q));
+    const __m512d cut = _mm512_add_pd(vh, _mm512_maskz_loadu_pd(in, H + q));
+    const __m512d d2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
+    __mmask8 m = _mm512_mask_cmp_pd_mask(in, d2, _mm512_mul_pd(cut, cut), _CMP_LE_OQ);
+    const __m256i f = _mm256_maskz_loadu_epi32(in, F + q);
+    m &= _mm256_testn_epi32_mask(f, vskip);
+    const __m256i idx = _mm256_maskz_loadu_epi32(in, I + q);
+    _mm256_storeu_si256(reinterpret_cast<__m256i *>(out), _mm256_maskz_compress_epi32(m, idx));
+    out += __builtin_popcount(static_cast<unsigned>(m));
+  }
+  return out;
+}
+bool avx512()
+{
+  static const bool yes = [] {
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+        !std::getenv("PYROTSPH_NO_AVX512");
+  }();
+  return yes;
+}
+#endif
 }    // namespace
 
 PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, const double *h, double skin)
@@ -129,17 +174,18 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   radix_sort(key_, idx_, key2_, idx2_, kmax);
 
   // the sorted atoms (x, y, z, h), their flags, and the occupied cells
-  pos_.resize(4 * static_cast<std::size_t>(nkeep));
+  // (x, y, z, h) of the sorted atoms, one array after the other
+  const std::size_t nk = static_cast<std::size_t>(nkeep);
+  pos_.resize(4 * nk);
   flag_.resize(nkeep);
   ckey_.clear();
   cstart_.clear();
   for (int p = 0; p < nkeep; p++) {
     const int i = idx_[p];
-    double *r = &pos_[4 * static_cast<std::size_t>(p)];
-    r[0] = x[i][0];
-    r[1] = x[i][1];
-    r[2] = x[i][2];
-    r[3] = h[i];
+    pos_[p] = x[i][0];
+    pos_[nk + p] = x[i][1];
+    pos_[2 * nk + p] = x[i][2];
+    pos_[3 * nk + p] = h[i];
     flag_[p] = (i >= nlocal ? GHOST : 0) | (h[i] > hs ? LARGE : 0);
     if (p == 0 || key_[p] != key_[p - 1]) {
       ckey_.push_back(key_[p]);
@@ -178,23 +224,32 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
     q0 = cstart_[c0];
     q1 = cstart_[c];
   };
-  const double *P = pos_.data();
+  const double *PX = pos_.data(), *PY = PX + nk, *PZ = PY + nk, *PH = PZ + nk;
+#ifdef PYROTSPH_SCAN_AVX512
+  const bool vec = avx512();
+#endif
   const int *F = flag_.data();
   // candidates q in [q0, q1) of the atom at sorted p: within h_i + h_j + skin (LAMMPS's
   // size-list test, <=); `skip`: flags that leave a candidate out
   auto scan = [&](int p, int q0, int q1, int skip) {
     if (q1 <= q0) return;
-    const std::size_t room = static_cast<std::size_t>(q1 - q0);
+    // room for every candidate, + 8 for the vector loop's whole stores
+    const std::size_t room = static_cast<std::size_t>(q1 - q0) + 8;
     if (npairs_ + room > neigh_.size()) neigh_.resize(std::max(2 * neigh_.size(), npairs_ + room) + 1024);
-    const double *ri = P + 4 * static_cast<std::size_t>(p);
-    const double xi = ri[0], yi = ri[1], zi = ri[2], hsk = ri[3] + skin;
+    const double xi = PX[p], yi = PY[p], zi = PZ[p], hsk = PH[p] + skin;
     int *out = neigh_.data() + npairs_;
     const int *I = idx_.data();
+#ifdef PYROTSPH_SCAN_AVX512
+    if (vec) {
+      out = scan8(PX, PY, PZ, PH, F, I, q0, q1, xi, yi, zi, hsk, skip, out);
+      npairs_ = static_cast<std::size_t>(out - neigh_.data());
+      return;
+    }
+#endif
     // branch-free: every candidate is written, and the end moves on only for a pair
     for (int q = q0; q < q1; q++) {
-      const double *rj = P + 4 * static_cast<std::size_t>(q);
-      const double dx = xi - rj[0], dy = yi - rj[1], dz = zi - rj[2];
-      const double cut = hsk + rj[3];
+      const double dx = xi - PX[q], dy = yi - PY[q], dz = zi - PZ[q];
+      const double cut = hsk + PH[q];
       *out = I[q];
       out += (dx * dx + dy * dy + dz * dz <= cut * cut) & ((F[q] & skip) == 0);
     }
@@ -240,8 +295,7 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   // stencil of their own reach h_i + max h + skin
   for (int p = 0; p < nkeep; p++) {
     if (!(F[p] & LARGE)) continue;
-    const double *ri = P + 4 * static_cast<std::size_t>(p);
-    const double R = ri[3] + hmax + skin;
+    const double R = PH[p] + hmax + skin;
     const int64_t ic[3] = {int64_t(key_[p] / YZ), int64_t((key_[p] / Z) % Y), int64_t(key_[p] % Z)};
     int64_t a[3], b[3];
     for (int k = 0; k < 3; k++) {

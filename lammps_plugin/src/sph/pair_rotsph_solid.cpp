@@ -47,6 +47,7 @@ PairRotSPHSolid::~PairRotSPHSolid()
   }
   memory->destroy(pres);
   memory->destroy(cs);
+  memory->destroy(vol);
   memory->destroy(bals);
   memory->destroy(qstress);
   memory->destroy(rstress);
@@ -201,6 +202,7 @@ void PairRotSPHSolid::grow_scratch()
   nmax_terms = terms;
   memory->destroy(pres);
   memory->destroy(cs);
+  memory->destroy(vol);
   memory->destroy(bals);
   memory->destroy(qstress);
   memory->destroy(rstress);
@@ -215,6 +217,7 @@ void PairRotSPHSolid::grow_scratch()
   shear = nullptr;
   memory->create(pres, nmax, "rotsph:p");
   memory->create(cs, nmax, "rotsph:cs");
+  memory->create(vol, nmax, "rotsph:vol");
   memory->create(qstress, nmax, 6, "rotsph:q");
   memory->create(gsum, nmax, 9, "rotsph:g");
   if (terms & 1) memory->create(bals, nmax, "rotsph:balsara");
@@ -232,6 +235,7 @@ void PairRotSPHSolid::grow_scratch()
 void PairRotSPHSolid::pointwise(int nall)
 {
   const int *type = atom->type;
+  const double *rmass = atom->rmass;
   for (int i = 0; i < nall; i++) {
     const Material &m = mats[type[i]];
     const double rho = state.rho[i], dmg = state.D[i];
@@ -240,6 +244,7 @@ void PairRotSPHSolid::pointwise(int nall)
     if (p < 0.0) p *= (1.0 - dmg);    // damaged material does not carry tension
     pres[i] = p;
     cs[i] = c;
+    vol[i] = rmass[i] / rho;
     const double ir2 = 1.0 / (rho * rho);
     if (pq) pq[i] = -p * ir2;
     // carries shear strength: not fully damaged, not melted (von Mises Y > 0) — OpenSPH's
@@ -461,7 +466,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     const double pqi = BODY ? pq[i] : 0.0;
     double fxi = 0.0, fyi = 0.0, fzi = 0.0, dei = 0.0;
     // GRAD: i's gradient sums in registers (to xsum[i] at the end if i carries no shear)
-    const double voli = GRAD ? mi / rhoi : 0.0;
+    const double voli = GRAD ? vol[i] : 0.0;
     double gi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, Mi[6] = {0, 0, 0, 0, 0, 0};
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
@@ -482,7 +487,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       if (GRAD) {
         // t = (v_i - v_j) (x) grad_i W, s = F r r; G_i += V_j (v_j - v_i) (x) grad_i W,
         // G_j += V_i (v_i - v_j) (x) grad_j W (same sign); M_i += -V_j F r r (symmetric)
-        const double volj = rmass[j] / rho[j];
+        const double volj = vol[j];
         double t[9], sr[6];
         t[0] = dvx * gx; t[1] = dvx * gy; t[2] = dvx * gz;
         t[3] = dvy * gx; t[4] = dvy * gy; t[5] = dvy * gz;
@@ -804,7 +809,7 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
 double PairRotSPHSolid::memory_usage()
 {
   const int t = nmax_terms;
-  const int per_atom = 2 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
+  const int per_atom = 3 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
       ((t & 8) ? 1 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
       fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);
