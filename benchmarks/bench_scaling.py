@@ -7,7 +7,12 @@ with P = 3 h) and impactor, the default numerics, a few steps of the impact's st
 Per case: wall time of the steps (after a set-up run), cost per particle-step, the per-rank
 memory LAMMPS reports and the peak RSS per rank over the empty start-up, and the gravity fix's
 gather + tree build and walk times of its last evaluation (slowest rank). The 1M case runs
---steps-large steps. Results: benchmarks/results/scaling.json (appended). A rank count above the
+--steps-large steps. The steps run in windows of --window steps, each with its wall time and
+its pair-list rebuilds; `s_per_particle_step_late` is the cost over the later half of them, and
+`pairs_per_particle` the pairs within reach (r < h_i + h_j) per particle at the start. Both
+matter for reading the cost against N: at the impact's start the list is rebuilt at every step
+for a while at 100k and 1M, and at every other step at 10k, and a particle has 34, 37 and 38
+pairs at 10k, 100k and 1M (fewer of them sit near the surface). Results: benchmarks/results/scaling.json (appended). A rank count above the
 machine's cores is a simulated one (`oversubscribed` in its row): its memory and the gather's
 bytes count, its times do not.
 """
@@ -37,7 +42,28 @@ def lammps_memory(logfile):
     return mem
 
 
-def _worker(n, steps, out, result):
+def pairs_per_particle(x, h, block=100_000):
+    """Pairs within reach (r < h_i + h_j), each counted once, per particle: the SPH work per
+    particle-step, which grows with N as the surface's share of the particles falls. In blocks
+    of particles, so that 1M needs no more than ~150 MB."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    tree, reach, count = cKDTree(x), 2.0 * float(h.max()), 0
+    for a in range(0, len(x), block):
+        m = cKDTree(x[a:a + block]).sparse_distance_matrix(tree, reach, output_type="ndarray")
+        i, j = m["i"] + a, m["j"]
+        count += int(np.count_nonzero((i < j) & (m["v"] < h[i] + h[j])))
+    return count / len(x)
+
+
+def late_cost(windows, n):
+    """Cost per particle-step [s] over the later half of the windows (all of one window)."""
+    late = windows[len(windows) // 2:]
+    return sum(w["wall_s"] for w in late) / (n * max(sum(w["steps"] for w in late), 1))
+
+
+def _worker(n, steps, out, result, window):
     import resource
 
     import numpy as np
@@ -66,8 +92,15 @@ def _worker(n, steps, out, result):
     run = SPHRun(scene, p, phase="fragmentation", workdir=out, box_half=box_half(scene))
     t1 = time.perf_counter()
     run.advance(0)
+    # the steps in windows: their wall times and the list rebuilds in each (fix rotsph/integrate's
+    # forced-rebuild count, vector element 5)
+    windows = []
     t2 = time.perf_counter()
-    run.advance(steps)
+    while run.step < steps:
+        k = min(window, steps - run.step)
+        r0, a = run.fix_vector("integrate", 4), time.perf_counter()
+        run.advance(k)
+        windows.append(dict(steps=k, wall_s=time.perf_counter() - a, rebuilds=run.fix_vector("integrate", 4) - r0))
     t3 = time.perf_counter()
     g = [run.lmp.extract_fix("gravity", 0, 1, k) for k in range(7)]
     mem = lammps_memory(run.logfile) if comm.rank == 0 else None
@@ -76,10 +109,15 @@ def _worker(n, steps, out, result):
     rss = comm.allgather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
     if comm.rank == 0:
         N = len(p)
+        pairs = pairs_per_particle(p.x, p.h)
         json.dump(dict(N=N, ranks=comm.size, steps=steps_done, wall_steps_s=t3 - t2, setup_s=t2 - t1,
                        particles_s=t_build, s_per_particle_step=(t3 - t2) / (N * max(steps_done, 1)),
                        lammps_memory_per_rank_bytes=mem, peak_rss_over_empty_bytes=[r - r0 for r, r0 in zip(rss, rss0)],
-                       gravity={"evaluations": g[0], "gather_build_s": g[3], "walk_s": g[4]}),
+                       gravity={"evaluations": g[0], "gather_build_s": g[3], "walk_s": g[4]},
+                       windows=windows, pairs_per_particle=pairs,
+                       # the later half of the windows: past the impact start's transient
+                       s_per_particle_step_late=late_cost(windows, N),
+                       rebuilds_per_step=sum(w["rebuilds"] for w in windows) / max(steps_done, 1)),
                   open(result, "w"))
 
 
@@ -91,10 +129,11 @@ def main(argv=None):
     ap.add_argument("--ranks", default="1,2")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--steps-large", type=int, default=5)
+    ap.add_argument("--window", type=int, default=10, help="steps per timed window (default 10)")
     a = ap.parse_args(argv)
     if a.cmd == "_worker":
-        n, steps, out, result = a.args
-        return _worker(int(n), int(steps), out, result)
+        n, steps, out, result, window = a.args
+        return _worker(int(n), int(steps), out, result, int(window))
     rows = json.load(open(RESULTS)) if os.path.exists(RESULTS) else []
     for n in [int(x) for x in a.sizes.split(",")]:
         for r in [int(x) for x in a.ranks.split(",")]:
@@ -103,7 +142,8 @@ def main(argv=None):
             res = os.path.join(out, "result.json")
             steps = a.steps if n < 500000 else a.steps_large
             mpirun = os.path.join(os.path.dirname(PY), "mpirun")
-            cmd = ([mpirun, "-np", str(r)] if r > 1 else []) + [PY, os.path.abspath(__file__), "_worker", str(n), str(steps), out, res]
+            cmd = ([mpirun, "-np", str(r)] if r > 1 else []) + [PY, os.path.abspath(__file__), "_worker", str(n), str(steps), out, res,
+                                                       str(a.window)]
             load0 = os.getloadavg()[0]
             with open(os.path.join(out, "run.log"), "w") as log:
                 rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
@@ -114,7 +154,8 @@ def main(argv=None):
             row = dict(json.load(open(res)), load=[load0, os.getloadavg()[0]],
                        started=time.strftime("%Y-%m-%d %H:%M:%S"), oversubscribed=r > (os.cpu_count() or 1))
             rows.append(row)
-            print(json.dumps({k: row[k] for k in ("N", "ranks", "steps", "s_per_particle_step", "load")}), flush=True)
+            print(json.dumps({k: row[k] for k in ("N", "ranks", "steps", "s_per_particle_step", "s_per_particle_step_late",
+                                                  "rebuilds_per_step", "pairs_per_particle", "load")}), flush=True)
             os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
             json.dump(rows, open(RESULTS, "w"), indent=1)
 
