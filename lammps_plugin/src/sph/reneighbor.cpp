@@ -51,11 +51,13 @@ double relative_displacement_bound(int n, const double *rec, double L)
     }
     c.dh = std::fmax(c.dh, r[6]);
   }
+  // the bound of a pair of cells is symmetric in the two: each pair once (a cell with itself
+  // and with the 13 neighbours after it in (x, y, z) order)
   double worst = 0.0;
   for (const Cell &a : cells)
-    for (int dx = -1; dx <= 1; dx++)
-      for (int dy = -1; dy <= 1; dy++)
-        for (int dz = -1; dz <= 1; dz++) {
+    for (int dx = 0; dx <= 1; dx++)
+      for (int dy = (dx ? -1 : 0); dy <= 1; dy++)
+        for (int dz = (dx || dy ? -1 : 0); dz <= 1; dz++) {
           const auto it = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
           if (it == index.end()) continue;
           const Cell &b = cells[it->second];
