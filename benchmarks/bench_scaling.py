@@ -12,9 +12,10 @@ its pair-list rebuilds; `s_per_particle_step_late` is the cost over the later ha
 `pairs_per_particle` the pairs within reach (r < h_i + h_j) per particle at the start. Both
 matter for reading the cost against N: at the impact's start the list is rebuilt at every step
 for a while at 100k and 1M, and at every other step at 10k, and a particle has 34, 37 and 38
-pairs at 10k, 100k and 1M (fewer of them sit near the surface). Results: benchmarks/results/scaling.json (appended). A rank count above the
-machine's cores is a simulated one (`oversubscribed` in its row): its memory and the gather's
-bytes count, its times do not.
+pairs at 10k, 100k and 1M (fewer of them sit near the surface). Results:
+benchmarks/results/scaling.json (appended). A rank count above the machine's cores is a
+simulated one (`oversubscribed` in its row): its memory and the gather's bytes count, its times
+do not.
 """
 from __future__ import annotations
 

@@ -173,8 +173,8 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
   idx_.resize(nkeep);
   radix_sort(key_, idx_, key2_, idx2_, kmax);
 
-  // the sorted atoms (x, y, z, h), their flags, and the occupied cells
-  // (x, y, z, h) of the sorted atoms, one array after the other
+  // the sorted atoms (x, y, z, h: one array after the other, for the vector test), their flags,
+  // and the occupied cells
   const std::size_t nk = static_cast<std::size_t>(nkeep);
   pos_.resize(4 * nk);
   flag_.resize(nkeep);
