@@ -12,7 +12,9 @@ its pair-list rebuilds; `s_per_particle_step_late` is the cost over the later ha
 `pairs_per_particle` the pairs within reach (r < h_i + h_j) per particle at the start. Both
 matter for reading the cost against N: at the impact's start the list is rebuilt at every step
 for a while at 100k and 1M, and at every other step at 10k, and a particle has 34, 37 and 38
-pairs at 10k, 100k and 1M (fewer of them sit near the surface). Results:
+pairs at 10k, 100k and 1M (fewer of them sit near the surface). The windows cost nothing
+measurable: 120 steps of 10k on 1 rank took 1.60-1.64 s in 12 windows against 1.63-1.87 s in
+one run (3 alternating pairs, 2026-12-25 00:11, load 0.2). Results:
 benchmarks/results/scaling.json (appended). A rank count above the machine's cores is a
 simulated one (`oversubscribed` in its row): its memory and the gather's bytes count, its times
 do not.
