@@ -37,6 +37,18 @@ struct CubicSpline {
     return 0.0;
   }
 
+  // grad_over_r for r < 2h (a pair within reach) with one division: in the outer shell
+  // -(3/4) sigma (2 - q)^2 / (q h^5) = -(3/4) sigma (2h - r)^2 / (h^6 r)
+  static inline double grad_over_r_in_reach(double r, double h)
+  {
+    if (r < h) {    // as grad_over_r
+      const double hinv = 1.0 / h, q = r * hinv;
+      return sigma * hinv * hinv * hinv * hinv * hinv * (-3.0 + 2.25 * q);
+    }
+    const double t = 2.0 * h - r, h2 = h * h;
+    return -0.75 * sigma * t * t / (h2 * h2 * h2 * r);
+  }
+
   // Gravity kernel: the potential of a point mass smeared with W (r < 2h).
   // phi(r) = G m * potential(r, h) [1/m], -1/r outside the support.
   static inline double potential(double r, double h)

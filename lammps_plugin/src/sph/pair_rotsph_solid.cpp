@@ -451,6 +451,11 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     fpair_keep.resize(npairs);
     fpair_store.rewind();
   }
+  {
+    int longest = 0;
+    for (int ii = 0; ii < inum; ii++) longest = std::max(longest, numneigh[ilist[ii]]);
+    reach.fit(longest);
+  }
   size_t ip = 0;
   const double alpha = av_alpha, beta = av_beta, eps_n = as_n;
   const double inv_wd = 1.0 / Kernel::value(1.0 / as_eta, 1.0);
@@ -470,18 +475,34 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     double gi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, Mi[6] = {0, 0, 0, 0, 0, 0};
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
-    for (int jj = 0; jj < jnum; jj++, ip++) {
+    // the entries within reach first, without a branch (a third of the entries are skin pairs,
+    // in no pattern the predictor can learn), then the pair terms for those alone
+    int nr = 0;
+    int *rj = reach.j.data();
+    double *rdx = reach.dx.data(), *rdy = reach.dy.data(), *rdz = reach.dz.data(),
+           *rrsq = reach.rsq.data(), *rhs = reach.hsum.data();
+    for (int jj = 0; jj < jnum; jj++) {
       const int j = jlist[jj] & NEIGHMASK;
       const double dx = xi - x[j][0], dy = yi - x[j][1], dz = zi - x[j][2];
       const double rsq = dx * dx + dy * dy + dz * dz;
       const double hsum = hi + h[j];
-      if (rsq >= hsum * hsum) {
-        if (COMPAT) fpair_keep[ip] = 0;
-        continue;
-      }
+      const bool in = !(rsq >= hsum * hsum);
+      rj[nr] = j;
+      rdx[nr] = dx;
+      rdy[nr] = dy;
+      rdz[nr] = dz;
+      rrsq[nr] = rsq;
+      rhs[nr] = hsum;
+      nr += in;
+      if (COMPAT) fpair_keep[ip + jj] = in;
+    }
+    ip += jnum;
+    for (int k = 0; k < nr; k++) {
+      const int j = rj[k];
+      const double dx = rdx[k], dy = rdy[k], dz = rdz[k], rsq = rrsq[k], hsum = rhs[k];
       const double hij = 0.5 * hsum;
       const double r = std::sqrt(rsq);
-      const double F = Kernel::grad_over_r(r, hij);
+      const double F = Kernel::grad_over_r_in_reach(r, hij);
       const double gx = F * dx, gy = F * dy, gz = F * dz;
       const double dvx = vxi - v[j][0], dvy = vyi - v[j][1], dvz = vzi - v[j][2];
       if (GRAD) {
@@ -547,8 +568,9 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       if (AV) {
         const double vr = dvx * dx + dvy * dy + dvz * dz;
         if (vr < 0.0) {
-          const double mu = hij * vr / (rsq + 0.01 * hij * hij);
-          pi_ij = (-alpha * 0.5 * (ci + cs[j]) * mu + beta * mu * mu) / (0.5 * (rhoi + rho[j]));
+          // mu = h vr / A, Pi = (-alpha cbar mu + beta mu^2) / rhobar, with one division
+          const double A = rsq + 0.01 * hij * hij, hvr = hij * vr;
+          pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + cs[j]) * A) / (A * A * (0.5 * (rhoi + rho[j])));
           if (BALS) pi_ij *= 0.5 * (bals[i] + bals[j]);
         }
       }
@@ -565,7 +587,6 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       f[j][1] -= mimj * ay;
       f[j][2] -= mimj * az;
       if (COMPAT) {
-        fpair_keep[ip] = 1;
         double *fp = fpair_store.push();
         fp[0] = mimj * ax;
         fp[1] = mimj * ay;

@@ -106,6 +106,17 @@ class PairRotSPHSolid : public Pair {
 
   // compatible energy: pairwise forces of the last evaluation, in neighbour-list order
   PyroSPH::PairForces fpair_store;    // compatible energy: forces of the pairs within reach
+  // one list row's entries within reach (loop_pairs): index, x_i - x_j, r^2, h_i + h_j
+  struct ReachRow {
+    std::vector<int> j;
+    std::vector<double> dx, dy, dz, rsq, hsum;
+    void fit(int n)
+    {
+      if ((int) j.size() >= n) return;
+      j.resize(n);
+      for (auto *a : {&dx, &dy, &dz, &rsq, &hsum}) a->resize(n);
+    }
+  } reach;
   std::vector<unsigned char> fpair_keep;    // per list entry: 1 if within reach (its force stored)
 
   int comm_mode = 0;
