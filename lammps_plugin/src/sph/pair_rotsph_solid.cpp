@@ -443,8 +443,9 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   const int inum = pl.inum;
   const int *ilist = pl.ilist, *numneigh = pl.numneigh;
   int *const *firstneigh = pl.firstneigh;
-  // compatible energy: the pair forces of the pairs within reach, in list order (a third of the
-  // list entries are skin pairs: one byte each says which), for compatible_kick's pair work
+  // compatible energy: the pair forces of the pairs within reach, in list order (the skin pairs,
+  // up to a tenth of the entries with the default skin, are not: one byte each says which), for
+  // compatible_kick's pair work
   if (COMPAT) {
     size_t npairs = 0;
     for (int ii = 0; ii < inum; ii++) npairs += numneigh[ilist[ii]];
@@ -475,8 +476,8 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     double gi[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, Mi[6] = {0, 0, 0, 0, 0, 0};
     const int *jlist = firstneigh[i];
     const int jnum = numneigh[i];
-    // the entries within reach first, without a branch (a third of the entries are skin pairs,
-    // in no pattern the predictor can learn), then the pair terms for those alone
+    // the entries within reach first, without a branch (the skin pairs, up to a tenth of the
+    // entries, come in no pattern the predictor can learn), then the pair terms for those alone
     int nr = 0;
     int *rj = reach.j.data();
     double *rdx = reach.dx.data(), *rdy = reach.dy.data(), *rdz = reach.dz.data(),
