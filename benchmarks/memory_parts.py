@@ -1,6 +1,7 @@
 """What one SPH instance holds, by parts (issues 22 and 23, docs/performance.md "Memory").
 
     .venv/bin/python benchmarks/memory_parts.py [--case qstar_fcc] [--particles 50000] [--seed 1234] [--ranks 2]
+    .venv/bin/python benchmarks/memory_parts.py --particles 100000 --results benchmarks/results/memory_parts_100k.json
 
 A LAMMPS instance is set up from the finished fragmentation checkpoint of a convergence run
 (benchmarks/convergence.py run CASE N --seed S; runs/convergence/<case>_n<N>_s<seed>/) and runs
@@ -86,6 +87,7 @@ def main(argv=None):
     ap.add_argument("--particles", type=int, default=50000)
     ap.add_argument("--seed", type=int, default=1234)
     ap.add_argument("--ranks", type=int, default=2)
+    ap.add_argument("--results", default=RESULTS, help="where the rows go (default: %(default)s)")
     a = ap.parse_args(argv)
     if a.cmd == "_worker":
         case, n, seed, variant, result = a.args
@@ -109,7 +111,7 @@ def main(argv=None):
         rss = [x["rss_after_20_steps_bytes"] for x in r["ranks"]]
         print(f"| {r['variant']} | {', '.join(f'{x / 1e6:.1f}' for x in rss)} | "
               f"{max(r['lammps_count_per_rank_bytes']) / 2**20:.1f} | {sum(rss) / n / 1e3:.2f} |")
-    json.dump(rows, open(RESULTS, "w"), indent=1)
+    json.dump(rows, open(a.results, "w"), indent=1)
 
 
 if __name__ == "__main__":
