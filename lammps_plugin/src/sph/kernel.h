@@ -24,29 +24,24 @@ struct CubicSpline {
     return 0.0;
   }
 
-  // (1/r) dW/dr [1/m^5]: grad_i W_ij = (x_i - x_j) * grad_over_r(r_ij, h). Negative inside.
-  static inline double grad_over_r(double r, double h)
+  // (1/r) dW/dr within the support (r < 2h) as num / den [1/m^5], so that a caller can share
+  // the division: inner sigma (2.25 r - 3h) / h^6, outer -(3/4) sigma (2h - r)^2 / (h^6 r), the
+  // shell chosen without a branch. grad_i W_ij = (x_i - x_j) num / den. Negative inside.
+  static inline void grad_over_r_parts(double r, double h, double &num, double &den)
   {
-    const double hinv = 1.0 / h, q = r * hinv;
-    const double n = sigma * hinv * hinv * hinv * hinv * hinv;    // sigma / h^5
-    if (q < 1.0) return n * (-3.0 + 2.25 * q);
-    if (q < 2.0) {
-      const double t = 2.0 - q;
-      return -n * 0.75 * t * t / q;
-    }
-    return 0.0;
+    const double h2 = h * h, t = 2.0 * h - r;
+    const bool inner = r < h;
+    num = inner ? sigma * (2.25 * r - 3.0 * h) : -0.75 * sigma * t * t;
+    den = h2 * h2 * h2 * (inner ? 1.0 : r);
   }
 
-  // grad_over_r for r < 2h (a pair within reach) with one division: in the outer shell
-  // -(3/4) sigma (2 - q)^2 / (q h^5) = -(3/4) sigma (2h - r)^2 / (h^6 r)
-  static inline double grad_over_r_in_reach(double r, double h)
+  // (1/r) dW/dr [1/m^5], 0 beyond the support
+  static inline double grad_over_r(double r, double h)
   {
-    if (r < h) {    // as grad_over_r
-      const double hinv = 1.0 / h, q = r * hinv;
-      return sigma * hinv * hinv * hinv * hinv * hinv * (-3.0 + 2.25 * q);
-    }
-    const double t = 2.0 * h - r, h2 = h * h;
-    return -0.75 * sigma * t * t / (h2 * h2 * h2 * r);
+    if (!(r < support * h)) return 0.0;
+    double num, den;
+    grad_over_r_parts(r, h, num, den);
+    return num / den;
   }
 
   // Gravity kernel: the potential of a point mass smeared with W (r < 2h).

@@ -446,16 +446,18 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   // compatible energy: the pair forces of the pairs within reach, in list order (the skin pairs,
   // up to a tenth of the entries with the default skin, are not: one byte each says which), for
   // compatible_kick's pair work
-  if (COMPAT) {
-    size_t npairs = 0;
-    for (int ii = 0; ii < inum; ii++) npairs += numneigh[ilist[ii]];
-    fpair_keep.resize(npairs);
-    fpair_store.rewind();
-  }
   {
+    size_t npairs = 0;
     int longest = 0;
-    for (int ii = 0; ii < inum; ii++) longest = std::max(longest, numneigh[ilist[ii]]);
+    for (int ii = 0; ii < inum; ii++) {
+      npairs += numneigh[ilist[ii]];
+      longest = std::max(longest, numneigh[ilist[ii]]);
+    }
     reach.fit(longest);
+    if (COMPAT) {
+      fpair_keep.resize(npairs);
+      fpair_store.rewind();
+    }
   }
   size_t ip = 0;
   const double alpha = av_alpha, beta = av_beta, eps_n = as_n;
@@ -504,26 +506,25 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       const double hij = 0.5 * hsum;
       const double r = std::sqrt(rsq);
       const double dvx = vxi - v[j][0], dvy = vyi - v[j][1], dvz = vzi - v[j][2];
-      // With the viscosity, the kernel gradient and Pi share one division and Pi has no branch:
-      // in fragmenting material neighbours approach and recede at random, and that branch cost
-      // a fifth of the pair loop's time in the breaking chunks of the 10k default impact.
-      // F = num_k / D_k, Pi = num_pi / D_pi, both from 1 / (D_k D_pi); a receding pair has vr
-      // clamped to 0 and so Pi = 0 exactly.
-      double F, pi_av = 0.0;
+      // F = num_k / D_k. With the viscosity, Pi = (-alpha cbar mu + beta mu^2) / rhobar with
+      // mu = h vr / A, as num_pi / D_pi, and the two share one division, 1 / (D_k D_pi); Pi has
+      // no branch: in fragmenting material neighbours approach and recede at random, and that
+      // branch cost a fifth of the pair loop's time in the breaking chunks of the 10k default
+      // impact. A receding pair has vr clamped to 0 and so Pi = 0 exactly. (With Balsara's
+      // switch the gradient pass takes F = num_k / D_k: the two passes' F agree to round-off.)
+      double num_k, D_k, F, pi_ij = 0.0;
       if constexpr (FORCES && AV) {
-        const double h2 = hij * hij, t = 2.0 * hij - r;
-        const bool inner = r < hij;
-        const double num_k = inner ? Kernel::sigma * (2.25 * r - 3.0 * hij) : -0.75 * Kernel::sigma * t * t;
-        const double D_k = h2 * h2 * h2 * (inner ? 1.0 : r);
+        Kernel::grad_over_r_parts(r, hij, num_k, D_k);
         const double vr = std::min(dvx * dx + dvy * dy + dvz * dz, 0.0);
-        const double A = rsq + 0.01 * h2, hvr = hij * vr;
+        const double A = rsq + 0.01 * (hij * hij), hvr = hij * vr;
         const double D_pi = A * A * (0.5 * (rhoi + rho[j]));
         const double inv = 1.0 / (D_k * D_pi);
         F = num_k * (D_pi * inv);
-        pi_av = hvr * (beta * hvr - alpha * 0.5 * (ci + cs[j]) * A) * (D_k * inv);
-        if (BALS) pi_av *= 0.5 * (bals[i] + bals[j]);
+        pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + cs[j]) * A) * (D_k * inv);
+        if (BALS) pi_ij *= 0.5 * (bals[i] + bals[j]);
       } else {
-        F = Kernel::grad_over_r_in_reach(r, hij);
+        Kernel::grad_over_r_parts(r, hij, num_k, D_k);
+        F = num_k / D_k;
       }
       const double gx = F * dx, gy = F * dy, gz = F * dz;
       if (GRAD) {
@@ -585,8 +586,6 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         const double *rj = rstress[j];
         for (int k = 0; k < 6; k++) T[k] += fr * (ri[k] + rj[k]);
       }
-      // Pi = (-alpha cbar mu + beta mu^2) / rhobar with mu = h vr / A (above, for approaching pairs)
-      const double pi_ij = pi_av;
       // (T - Pi I) . grad_i W
       const double ax = (T[XX] - pi_ij) * gx + T[XY] * gy + T[XZ] * gz;
       const double ay = T[XY] * gx + (T[YY] - pi_ij) * gy + T[YZ] * gz;
