@@ -188,7 +188,7 @@ void FixRotSPHGravity::evaluate()
   int nmine = 0;
   const int n = gather_sources(nmine);
   // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
-  tree.build(n, gx.data(), gm.data(), gh.data(), gtag.data());
+  tree.build_records(n, gathered.data(), GATHER_W);
   const double t1 = MPI_Wtime(), c1 = platform::cputime();
   walk(nmine);
   const double t2 = MPI_Wtime(), c2 = platform::cputime();
@@ -213,8 +213,9 @@ void FixRotSPHGravity::evaluate()
   nevals++;
 }
 
-// Every rank gets (x, m, h, ID) of all group atoms (gx, gm, gh, gtag, in rank order); returns
-// their number, nmine: this rank's.
+// Every rank gets the records (x y z m h ID) of all group atoms, in rank order, in gathered;
+// returns their number, nmine: this rank's. Each rank writes its own records in place, where the
+// all-gather puts them (no separate send buffer, no copy into separate arrays).
 int FixRotSPHGravity::gather_sources(int &nmine)
 {
   const int nlocal = atom->nlocal;
@@ -227,18 +228,6 @@ int FixRotSPHGravity::gather_sources(int &nmine)
   nmine = 0;
   for (int i = 0; i < nlocal; i++)
     if (mask[i] & groupbit) nmine++;
-  sendbuf.resize((size_t) GATHER_W * nmine);
-  int k = 0;
-  for (int i = 0; i < nlocal; i++) {
-    if (!(mask[i] & groupbit)) continue;
-    double *b = &sendbuf[(size_t) GATHER_W * k++];
-    b[0] = x[i][0];
-    b[1] = x[i][1];
-    b[2] = x[i][2];
-    b[3] = rmass[i];
-    b[4] = radius ? radius[i] : 0.0;
-    b[5] = (double) tag[i];    // exact below 2^53
-  }
   const int nprocs = comm->nprocs;
   counts.resize(nprocs);
   displs.resize(nprocs);
@@ -252,21 +241,21 @@ int FixRotSPHGravity::gather_sources(int &nmine)
   if (total > (long long) std::numeric_limits<int>::max())
     error->all(FLERR, "fix rotsph/gravity: too many atoms ({}) for the gathered buffer", total / GATHER_W);
   const int n = (int) (total / GATHER_W);
-  recvbuf.resize((size_t) total);
-  MPI_Allgatherv(sendbuf.data(), nw, MPI_DOUBLE, recvbuf.data(), counts.data(), displs.data(), MPI_DOUBLE, world);
-  gx.resize(3 * (size_t) n);
-  gm.resize(n);
-  gh.resize(n);
-  gtag.resize(n);
-  for (int j = 0; j < n; j++) {
-    const double *b = &recvbuf[(size_t) GATHER_W * j];
-    gx[3 * j] = b[0];
-    gx[3 * j + 1] = b[1];
-    gx[3 * j + 2] = b[2];
-    gm[j] = b[3];
-    gh[j] = b[4];
-    gtag[j] = (int64_t) b[5];
+  gathered.resize((size_t) total);
+  int k = 0;
+  double *mine = gathered.data() + displs[comm->me];
+  for (int i = 0; i < nlocal; i++) {
+    if (!(mask[i] & groupbit)) continue;
+    double *b = mine + (size_t) GATHER_W * k++;
+    b[0] = x[i][0];
+    b[1] = x[i][1];
+    b[2] = x[i][2];
+    b[3] = rmass[i];
+    b[4] = radius ? radius[i] : 0.0;
+    b[5] = (double) tag[i];    // exact below 2^53
   }
+  MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, gathered.data(), counts.data(), displs.data(), MPI_DOUBLE,
+                 world);
   return n;
 }
 
@@ -415,7 +404,8 @@ double FixRotSPHGravity::compute_vector(int i)
 
 double FixRotSPHGravity::memory_usage()
 {
-  const double n = (double) gm.size();
-  return n * (6 + 6 + 5) * sizeof(double) + n * 16.0 + (double) tree.stats().nnodes * 192.0 +
+  const double n = (double) gathered.size() / GATHER_W;
+  // the gathered records; the tree's sources (5 doubles and an index each) and nodes
+  return n * (GATHER_W + 5) * sizeof(double) + n * 4.0 + (double) tree.stats().nnodes * 256.0 +
          (double) acc.size() * sizeof(double) * 4.0 / 3.0;
 }

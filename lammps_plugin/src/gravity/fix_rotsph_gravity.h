@@ -58,8 +58,7 @@ class FixRotSPHGravity : public Fix {
   double c_build = 0.0, c_walk = 0.0;    // the same in CPU seconds
 
   // gathered sources (every rank holds all group atoms)
-  std::vector<double> sendbuf, recvbuf, gx, gm, gh;
-  std::vector<int64_t> gtag;
+  std::vector<double> gathered;    // GATHER_W values per group atom of every rank
   std::vector<int> counts, displs, local_idx;
   std::vector<double> acc, pot;
 

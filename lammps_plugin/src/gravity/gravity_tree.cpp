@@ -122,7 +122,9 @@ namespace {
 
 GravityTree::GravityTree(const GravityTreeOptions &opt) : opt_(opt) {}
 
-void GravityTree::build(int n, const double *x, const double *m, const double *h, const int64_t *key)
+// src(i, x[3], m, h, key): source i's position, mass, softening length (0 without softening)
+// and tie-breaking key, in input order
+template <class Source> void GravityTree::build_from(int n, Source src)
 {
   n_ = n;
   nodes_.clear();
@@ -136,13 +138,18 @@ void GravityTree::build(int n, const double *x, const double *m, const double *h
   if (n == 0) return;
 
   // bounding cube
-  double lo[3], hi[3];
-  for (int k = 0; k < 3; k++) lo[k] = hi[k] = x[k];
-  for (int i = 1; i < n; i++)
+  double lo[3], hi[3], mi, h;
+  int64_t ki;
+  src(0, lo, mi, h, ki);
+  for (int k = 0; k < 3; k++) hi[k] = lo[k];
+  for (int i = 1; i < n; i++) {
+    double xi[3];
+    src(i, xi, mi, h, ki);
     for (int k = 0; k < 3; k++) {
-      lo[k] = std::min(lo[k], x[3 * i + k]);
-      hi[k] = std::max(hi[k], x[3 * i + k]);
+      lo[k] = std::min(lo[k], xi[k]);
+      hi[k] = std::max(hi[k], xi[k]);
     }
+  }
   double side = std::max(hi[0] - lo[0], std::max(hi[1] - lo[1], hi[2] - lo[2]));
   if (!(side > 0.0)) side = std::max(1.0, std::fabs(lo[0]));    // one point or all coincident
   side *= 1.0 + 1e-9;
@@ -156,13 +163,15 @@ void GravityTree::build(int n, const double *x, const double *m, const double *h
   };
   std::vector<Item> items(n);
   for (int i = 0; i < n; i++) {
+    double xi[3];
+    src(i, xi, mi, h, ki);
     uint64_t c[3];
     for (int k = 0; k < 3; k++) {
-      const double f = (x[3 * i + k] - lo[k]) * scale;
+      const double f = (xi[k] - lo[k]) * scale;
       c[k] = std::min<uint64_t>(kmax, f > 0.0 ? (uint64_t) f : 0);
     }
     items[i].key = spread3(c[0]) << 2 | spread3(c[1]) << 1 | spread3(c[2]);
-    items[i].tie = key ? key[i] : i;
+    items[i].tie = ki;
     items[i].idx = i;
   }
   std::sort(items.begin(), items.end(), [](const Item &a, const Item &b) {
@@ -173,18 +182,44 @@ void GravityTree::build(int n, const double *x, const double *m, const double *h
     const int i = items[s].idx;
     keys[s] = items[s].key;
     rank_of_[i] = s;
-    px_[s] = x[3 * i];
-    py_[s] = x[3 * i + 1];
-    pz_[s] = x[3 * i + 2];
-    pm_[s] = m[i];
-    ph_[s] = (h && opt_.soft != Softening::None) ? h[i] : 0.0;
+    double xi[3];
+    src(i, xi, mi, h, ki);
+    px_[s] = xi[0];
+    py_[s] = xi[1];
+    pz_[s] = xi[2];
+    pm_[s] = mi;
+    ph_[s] = h;
   }
+  std::vector<Item>().swap(items);    // (not held through the node build)
   nodes_.reserve(n / 2 + 16);
   mom_.reserve(n / 2 + 16);
   boxes_.clear();
   boxes_.reserve(n / 2 + 16);
   make_node(0, 0, n, keys, side);
   stats_.nnodes = (int) nodes_.size();
+}
+
+void GravityTree::build(int n, const double *x, const double *m, const double *h, const int64_t *key)
+{
+  const bool soft = h && opt_.soft != Softening::None;
+  build_from(n, [&](int i, double *xi, double &mi, double &hi, int64_t &ki) {
+    for (int k = 0; k < 3; k++) xi[k] = x[3 * i + k];
+    mi = m[i];
+    hi = soft ? h[i] : 0.0;
+    ki = key ? key[i] : i;
+  });
+}
+
+void GravityTree::build_records(int n, const double *rec, int stride)
+{
+  const bool soft = opt_.soft != Softening::None;
+  build_from(n, [&](int i, double *xi, double &mi, double &hi, int64_t &ki) {
+    const double *r = rec + (size_t) stride * i;
+    for (int k = 0; k < 3; k++) xi[k] = r[k];
+    mi = r[3];
+    hi = soft ? r[4] : 0.0;
+    ki = (int64_t) r[5];
+  });
 }
 
 // Depth-first: a node's first child is the next node, `next` skips its subtree. Chains of

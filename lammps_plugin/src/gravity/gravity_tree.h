@@ -72,6 +72,9 @@ class GravityTree {
   // null for Softening::None); key: optional n integers that break ties in the ordering (e.g.
   // atom IDs), so the same set of particles gives the same tree whatever order it comes in.
   void build(int n, const double *x, const double *m, const double *h, const int64_t *key = nullptr);
+  // The same from n records of `stride` doubles each: x y z m h key (the key, an integer below
+  // 2^53, as a double), as fix rotsph/gravity gathers them, without copying them apart first.
+  void build_records(int n, const double *rec, int stride);
 
   // Where source i (input order) sits in the tree's order (for self-exclusion in field()).
   int sorted_index(int i) const { return rank_of_[i]; }
@@ -126,6 +129,7 @@ class GravityTree {
   GravityStats stats_;
   mutable long long cnt_nodes_ = 0, cnt_pairs_ = 0, cnt_split_ = 0;
 
+  template <class Source> void build_from(int n, Source src);
   int make_node(int level, int beg, int end, const std::vector<uint64_t> &keys, double side);
   void make_box(int idx);
   void classify(const Box &b, const std::vector<int> &xin, int depth);

@@ -27,10 +27,12 @@ using namespace FixConst;
 static constexpr double BIG = std::numeric_limits<double>::max();
 
 // Storage of the integrator's per-atom arrays: the previous derivatives (predictor-corrector),
-// the velocity before a kick (compatible energy) and positions/h at the last neighbour build.
+// the velocity before a kick (compatible energy) and positions/h at the last neighbour build;
+// the previous acceleration only for scheme pc (leapfrog does without it).
 static const char *integ_fix_args =
-    "ROTSPH_INTEG all property/atom d2_pc_a 3 d_pc_drho d_pc_de d2_pc_dS 6 d_pc_dD d_pc_dh "
+    "ROTSPH_INTEG all property/atom d_pc_drho d_pc_de d2_pc_dS 6 d_pc_dD d_pc_dh "
     "d2_pc_v0 3 d2_pc_xhold 3 d_pc_hhold";
+static const char *integ_pc_fix_args = "ROTSPH_INTEG_PC all property/atom d2_pc_a 3";
 
 FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
 {
@@ -124,7 +126,8 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
 void FixRotSPHIntegrate::post_constructor()
 {
   int flag, cols;
-  if (atom->find_custom("pc_a", flag, cols) < 0) modify->add_fix(integ_fix_args);
+  if (atom->find_custom("pc_drho", flag, cols) < 0) modify->add_fix(integ_fix_args);
+  if (scheme == PC && atom->find_custom("pc_a", flag, cols) < 0) modify->add_fix(integ_pc_fix_args);
 }
 
 int FixRotSPHIntegrate::setmask()
@@ -159,7 +162,8 @@ Extra extra(Atom *atom)
 {
   int f, c;
   Extra x;
-  x.a = atom->darray[atom->find_custom("pc_a", f, c)];
+  const int ia = atom->find_custom("pc_a", f, c);
+  x.a = ia >= 0 ? atom->darray[ia] : nullptr;    // (scheme pc only)
   x.drho = atom->dvector[atom->find_custom("pc_drho", f, c)];
   x.de = atom->dvector[atom->find_custom("pc_de", f, c)];
   x.dS = atom->darray[atom->find_custom("pc_dS", f, c)];
@@ -226,9 +230,9 @@ void FixRotSPHIntegrate::initial_integrate(int)
     const double im = 1.0 / rmass[i];
     for (int k = 0; k < 3; k++) {
       const double a = f[i][k] * im;
-      X.a[i][k] = a;
       X.v0[i][k] = v[i][k];
       if (scheme == PC) {
+        X.a[i][k] = a;
         x[i][k] += v[i][k] * dt + 0.5 * a * dt * dt;
         v[i][k] += a * dt;
       } else {

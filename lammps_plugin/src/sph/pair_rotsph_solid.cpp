@@ -45,8 +45,6 @@ PairRotSPHSolid::~PairRotSPHSolid()
     memory->destroy(setflag);
     memory->destroy(cutsq);
   }
-  memory->destroy(pres);
-  memory->destroy(cs);
   memory->destroy(vol);
   memory->destroy(bals);
   memory->destroy(qstress);
@@ -200,8 +198,6 @@ void PairRotSPHSolid::grow_scratch()
   if (atom->nmax <= nmax && terms == nmax_terms) return;
   nmax = std::max(nmax, atom->nmax);
   nmax_terms = terms;
-  memory->destroy(pres);
-  memory->destroy(cs);
   memory->destroy(vol);
   memory->destroy(bals);
   memory->destroy(qstress);
@@ -215,8 +211,6 @@ void PairRotSPHSolid::grow_scratch()
   bals = deav = pq = nullptr;
   rstress = msum = xsum = nullptr;
   shear = nullptr;
-  memory->create(pres, nmax, "rotsph:p");
-  memory->create(cs, nmax, "rotsph:cs");
   memory->create(vol, nmax, "rotsph:vol");
   memory->create(qstress, nmax, 6, "rotsph:q");
   memory->create(gsum, nmax, 9, "rotsph:g");
@@ -242,8 +236,8 @@ void PairRotSPHSolid::pointwise(int nall)
     double p, c;
     m.eos.evaluate(rho, state.e[i], p, c);
     if (p < 0.0) p *= (1.0 - dmg);    // damaged material does not carry tension
-    pres[i] = p;
-    cs[i] = c;
+    state.p[i] = p;    // (the state's own arrays, for ghosts too: no scratch copy)
+    state.cs[i] = c;
     vol[i] = rmass[i] / rho;
     const double ir2 = 1.0 / (rho * rho);
     if (pq) pq[i] = -p * ir2;
@@ -359,9 +353,7 @@ void PairRotSPHSolid::finish_gradient()
     state.divv[i] = divv;
     state.drho[i] = -rho * divv;
     state.dh[i] = evolve_h ? h[i] * divv / 3.0 : 0.0;
-    state.p[i] = pres[i];
-    state.cs[i] = cs[i];
-    double de = -pres[i] * divv / rho;
+    double de = -state.p[i] * divv / rho;
     if (strength && m.rheology.has_strength()) {
       if (hooke_rotation) m.rheology.stress_rate<true>(Ls, state.S[i], state.dS[i]);
       else m.rheology.stress_rate<false>(Ls, state.S[i], state.dS[i]);
@@ -383,7 +375,7 @@ void PairRotSPHSolid::finish_gradient()
     if (balsara) {
       const double cx = L[7] - L[5], cy = L[2] - L[6], cz = L[3] - L[1];
       const double curl = std::sqrt(cx * cx + cy * cy + cz * cz);
-      bals[i] = std::fabs(divv) / (std::fabs(divv) + curl + 1e-4 * cs[i] / h[i]);
+      bals[i] = std::fabs(divv) / (std::fabs(divv) + curl + 1e-4 * state.cs[i] / h[i]);
     }
   }
 }
@@ -411,7 +403,7 @@ void PairRotSPHSolid::damage_rates()
         error->one(FLERR, "pair_style rotsph/solid: atom {} has flaws but no h at flaw assignment "
                           "(d_h_flaw = {}); damage_h initial needs it (fix rotsph/flaws sets it)",
                    atom->tag[i], h[i]);
-      double sig[6] = {-pres[i], -pres[i], -pres[i], 0.0, 0.0, 0.0};
+      double sig[6] = {-state.p[i], -state.p[i], -state.p[i], 0.0, 0.0, 0.0};
       if (strength && m.rheology.has_strength()) {
         const double f = (m.rheology.kind == RheologyKind::ELASTIC) ? (1.0 - state.D[i]) : 1.0;
         for (int k = 0; k < 6; k++) sig[k] += f * state.S[i][k];
@@ -435,7 +427,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   static_assert(!(GRAD && BALS), "Balsara's switch needs the gradient before the forces");
   static_assert(FORCES || !(STRENGTH || AV || BALS || ASTR || COMPAT), "force terms without forces");
   double **x = atom->x, **v = atom->v, **f = atom->f;
-  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho;
+  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho, *csj = state.cs;
   const int nall = atom->nlocal + atom->nghost;
   if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
   if (FORCES && AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
@@ -467,7 +459,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     const int i = ilist[ii];
     const double xi = x[i][0], yi = x[i][1], zi = x[i][2];
     const double vxi = v[i][0], vyi = v[i][1], vzi = v[i][2];
-    const double hi = h[i], mi = rmass[i], rhoi = rho[i], ci = cs[i];
+    const double hi = h[i], mi = rmass[i], rhoi = rho[i], ci = state.cs[i];
     const double *qi = qstress[i];
     const double *ri = ASTR ? rstress[i] : nullptr;
     const int shi = BODY ? shear[i] : 0;
@@ -520,7 +512,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         const double D_pi = A * A * (0.5 * (rhoi + rho[j]));
         const double inv = 1.0 / (D_k * D_pi);
         F = num_k * (D_pi * inv);
-        pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + cs[j]) * A) * (D_k * inv);
+        pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + csj[j]) * A) * (D_k * inv);
         if (BALS) pi_ij *= 0.5 * (bals[i] + bals[j]);
       } else {
         Kernel::grad_over_r_parts(r, hij, num_k, D_k);
@@ -591,28 +583,39 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       const double ay = T[XY] * gx + (T[YY] - pi_ij) * gy + T[YZ] * gz;
       const double az = T[XZ] * gx + T[YZ] * gy + (T[ZZ] - pi_ij) * gz;
       const double mj = rmass[j];
+      const double mimj = mi * mj;
+      if (COMPAT) {
+        // the pair force rounded to single precision, stored for the kick's work and applied to
+        // both momenta as stored, so that the work is exactly that of the applied forces
+        float *fp = fpair_store.push();
+        const double gx_ = PyroSPH::store_rounded(mimj * ax, fp), gy_ = PyroSPH::store_rounded(mimj * ay, fp + 1),
+                     gz_ = PyroSPH::store_rounded(mimj * az, fp + 2);
+        fxi += gx_;
+        fyi += gy_;
+        fzi += gz_;
+        f[j][0] -= gx_;
+        f[j][1] -= gy_;
+        f[j][2] -= gz_;
+        continue;
+      }
       fxi += mj * ax;
       fyi += mj * ay;
       fzi += mj * az;
-      const double mimj = mi * mj;
       f[j][0] -= mimj * ax;
       f[j][1] -= mimj * ay;
       f[j][2] -= mimj * az;
-      if (COMPAT) {
-        double *fp = fpair_store.push();
-        fp[0] = mimj * ax;
-        fp[1] = mimj * ay;
-        fp[2] = mimj * az;
-      } else if (AV && pi_ij != 0.0) {
+      if (AV && pi_ij != 0.0) {
         const double w = 0.5 * pi_ij * (dvx * gx + dvy * gy + dvz * gz);
         dei += mj * w;
         deav[j] += mi * w;
       }
     }
     if (FORCES) {
-      f[i][0] += mi * fxi;
-      f[i][1] += mi * fyi;
-      f[i][2] += mi * fzi;
+      // (with COMPAT the sums are of the stored pair forces already)
+      const double s = COMPAT ? 1.0 : mi;
+      f[i][0] += s * fxi;
+      f[i][1] += s * fyi;
+      f[i][2] += s * fzi;
     }
     if (FORCES && AV && !COMPAT) deav[i] += dei;
     if (GRAD) {
@@ -727,7 +730,7 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick(double dtk, double **vold)
   comm->forward_comm(this);
   double dui = 0.0;
   for_each_force_pair(
-      [&](int i, int j, const double *fp) {
+      [&](int i, int j, const float *fp) {
         const double *vi = kick[i], *vj = kick[j];
         const double w = 0.5 * dtk * (fp[0] * (vi[0] - vj[0]) + fp[1] * (vi[1] - vj[1]) + fp[2] * (vi[2] - vj[2]));
         dui -= w;
@@ -761,7 +764,7 @@ PYROTSPH_HOT void PairRotSPHSolid::compatible_kick_final(double dtk, double **vo
   comm->forward_comm(this);
   double ai = 0.0, bi = 0.0;
   for_each_force_pair(
-      [&](int i, int j, const double *fp) {
+      [&](int i, int j, const float *fp) {
         const double *ki = kick[i];
         double *kj = kick[j];
         const double a = fp[0] * (ki[0] - kj[0]) + fp[1] * (ki[1] - kj[1]) + fp[2] * (ki[2] - kj[2]);
@@ -842,7 +845,7 @@ void PairRotSPHSolid::unpack_forward_comm(int n, int first, double *buf)
 double PairRotSPHSolid::memory_usage()
 {
   const int t = nmax_terms;
-  const int per_atom = 3 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
+  const int per_atom = 1 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
       ((t & 8) ? 1 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
       fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);

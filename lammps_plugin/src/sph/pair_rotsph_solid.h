@@ -83,7 +83,7 @@ class PairRotSPHSolid : public Pair {
 
   // per-atom scratch (local + ghost), sized nmax, for the terms in nmax_terms (scratch_terms())
   int nmax = 0, nmax_terms = -1;
-  double *pres = nullptr, *cs = nullptr, *bals = nullptr;
+  double *bals = nullptr;
   double *vol = nullptr;          // m / rho [m^3]: one division per atom, not per pair
   double **qstress = nullptr;    // sigma / rho^2 (Voigt 6)
   double **rstress = nullptr;    // artificial stress R (Voigt 6)
