@@ -53,10 +53,10 @@ def removal_potential(x_rem, m_rem, x_live, m_live, soft=None, G=G_SI) -> np.nda
                    (x_rem, 0.5 * m_rem)):
         if not len(src):
             continue
-        # b removed particles at a time against all sources, in two (b, n) arrays of at most 8 MB
+        # b removed particles at a time against all sources, in two (b, n) arrays of at most 1 MB
         # worked in place (a (64, n, 3) difference and its four (64, n) follow-ups were up to
-        # 180 MB on every rank at 50k live particles)
-        b = max(1, min(64, 1_000_000 // len(src)))
+        # 180 MB on every rank at 50k live particles; blocks of 8 MB set the 100k phase's peak)
+        b = max(1, min(64, 125_000 // len(src)))
         for k in range(0, len(m_rem), b):
             d = np.zeros((min(b, len(x_rem) - k), len(src)))
             for c in range(3):  # |x_i - x_j|^2 summed as norm() sums it: x, then y, then z
