@@ -588,14 +588,14 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         // the pair force rounded to single precision, stored for the kick's work and applied to
         // both momenta as stored, so that the work is exactly that of the applied forces
         float *fp = fpair_store.push();
-        const double gx_ = PyroSPH::store_rounded(mimj * ax, fp), gy_ = PyroSPH::store_rounded(mimj * ay, fp + 1),
-                     gz_ = PyroSPH::store_rounded(mimj * az, fp + 2);
-        fxi += gx_;
-        fyi += gy_;
-        fzi += gz_;
-        f[j][0] -= gx_;
-        f[j][1] -= gy_;
-        f[j][2] -= gz_;
+        const double fpx = PyroSPH::store_rounded(mimj * ax, fp), fpy = PyroSPH::store_rounded(mimj * ay, fp + 1),
+                     fpz = PyroSPH::store_rounded(mimj * az, fp + 2);
+        fxi += fpx;
+        fyi += fpy;
+        fzi += fpz;
+        f[j][0] -= fpx;
+        f[j][1] -= fpy;
+        f[j][2] -= fpz;
         continue;
       }
       fxi += mj * ax;
