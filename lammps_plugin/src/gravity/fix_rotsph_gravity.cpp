@@ -188,7 +188,7 @@ void FixRotSPHGravity::evaluate()
   int nmine = 0;
   const int n = gather_sources(nmine);
   // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
-  tree.build_records(n, gathered.data(), GATHER_W);
+  tree.build(n, gathered.data(), GATHER_W);
   const double t1 = MPI_Wtime(), c1 = platform::cputime();
   walk(nmine);
   const double t2 = MPI_Wtime(), c2 = platform::cputime();

@@ -122,9 +122,8 @@ namespace {
 
 GravityTree::GravityTree(const GravityTreeOptions &opt) : opt_(opt) {}
 
-// src(i, x[3], m, h, key): source i's position, mass, softening length (0 without softening)
-// and tie-breaking key, in input order
-template <class Source> void GravityTree::build_from(int n, Source src)
+// Records of `stride` doubles: x y z m h key (see the header).
+void GravityTree::build(int n, const double *rec, int stride)
 {
   n_ = n;
   nodes_.clear();
@@ -136,20 +135,16 @@ template <class Source> void GravityTree::build_from(int n, Source src)
   ph_.resize(n);
   rank_of_.resize(n);
   if (n == 0) return;
+  auto r = [&](int i) { return rec + (size_t) stride * i; };
 
   // bounding cube
-  double lo[3], hi[3], mi, h;
-  int64_t ki;
-  src(0, lo, mi, h, ki);
-  for (int k = 0; k < 3; k++) hi[k] = lo[k];
-  for (int i = 1; i < n; i++) {
-    double xi[3];
-    src(i, xi, mi, h, ki);
+  double lo[3], hi[3];
+  for (int k = 0; k < 3; k++) lo[k] = hi[k] = r(0)[k];
+  for (int i = 1; i < n; i++)
     for (int k = 0; k < 3; k++) {
-      lo[k] = std::min(lo[k], xi[k]);
-      hi[k] = std::max(hi[k], xi[k]);
+      lo[k] = std::min(lo[k], r(i)[k]);
+      hi[k] = std::max(hi[k], r(i)[k]);
     }
-  }
   double side = std::max(hi[0] - lo[0], std::max(hi[1] - lo[1], hi[2] - lo[2]));
   if (!(side > 0.0)) side = std::max(1.0, std::fabs(lo[0]));    // one point or all coincident
   side *= 1.0 + 1e-9;
@@ -163,15 +158,13 @@ template <class Source> void GravityTree::build_from(int n, Source src)
   };
   std::vector<Item> items(n);
   for (int i = 0; i < n; i++) {
-    double xi[3];
-    src(i, xi, mi, h, ki);
     uint64_t c[3];
     for (int k = 0; k < 3; k++) {
-      const double f = (xi[k] - lo[k]) * scale;
+      const double f = (r(i)[k] - lo[k]) * scale;
       c[k] = std::min<uint64_t>(kmax, f > 0.0 ? (uint64_t) f : 0);
     }
     items[i].key = spread3(c[0]) << 2 | spread3(c[1]) << 1 | spread3(c[2]);
-    items[i].tie = ki;
+    items[i].tie = (int64_t) r(i)[5];
     items[i].idx = i;
   }
   std::sort(items.begin(), items.end(), [](const Item &a, const Item &b) {
@@ -182,13 +175,11 @@ template <class Source> void GravityTree::build_from(int n, Source src)
     const int i = items[s].idx;
     keys[s] = items[s].key;
     rank_of_[i] = s;
-    double xi[3];
-    src(i, xi, mi, h, ki);
-    px_[s] = xi[0];
-    py_[s] = xi[1];
-    pz_[s] = xi[2];
-    pm_[s] = mi;
-    ph_[s] = h;
+    px_[s] = r(i)[0];
+    py_[s] = r(i)[1];
+    pz_[s] = r(i)[2];
+    pm_[s] = r(i)[3];
+    ph_[s] = opt_.soft != Softening::None ? r(i)[4] : 0.0;
   }
   std::vector<Item>().swap(items);    // (not held through the node build)
   nodes_.reserve(n / 2 + 16);
@@ -197,29 +188,6 @@ template <class Source> void GravityTree::build_from(int n, Source src)
   boxes_.reserve(n / 2 + 16);
   make_node(0, 0, n, keys, side);
   stats_.nnodes = (int) nodes_.size();
-}
-
-void GravityTree::build(int n, const double *x, const double *m, const double *h, const int64_t *key)
-{
-  const bool soft = h && opt_.soft != Softening::None;
-  build_from(n, [&](int i, double *xi, double &mi, double &hi, int64_t &ki) {
-    for (int k = 0; k < 3; k++) xi[k] = x[3 * i + k];
-    mi = m[i];
-    hi = soft ? h[i] : 0.0;
-    ki = key ? key[i] : i;
-  });
-}
-
-void GravityTree::build_records(int n, const double *rec, int stride)
-{
-  const bool soft = opt_.soft != Softening::None;
-  build_from(n, [&](int i, double *xi, double &mi, double &hi, int64_t &ki) {
-    const double *r = rec + (size_t) stride * i;
-    for (int k = 0; k < 3; k++) xi[k] = r[k];
-    mi = r[3];
-    hi = soft ? r[4] : 0.0;
-    ki = (int64_t) r[5];
-  });
 }
 
 // Depth-first: a node's first child is the next node, `next` skips its subtree. Chains of

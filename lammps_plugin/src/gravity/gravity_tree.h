@@ -68,13 +68,12 @@ class GravityTree {
  public:
   explicit GravityTree(const GravityTreeOptions &opt = GravityTreeOptions());
 
-  // Build over n sources. x: 3n (x0 y0 z0 x1 ...); m: n masses; h: n softening lengths (may be
-  // null for Softening::None); key: optional n integers that break ties in the ordering (e.g.
-  // atom IDs), so the same set of particles gives the same tree whatever order it comes in.
-  void build(int n, const double *x, const double *m, const double *h, const int64_t *key = nullptr);
-  // The same from n records of `stride` doubles each: x y z m h key (the key, an integer below
-  // 2^53, as a double), as fix rotsph/gravity gathers them, without copying them apart first.
-  void build_records(int n, const double *rec, int stride);
+  // Build over n sources, given as n records of `stride` (>= 6) doubles each: x y z [m], mass
+  // [kg], softening length h [m] (ignored for Softening::None), and a key, an integer below 2^53
+  // as a double, that breaks ties in the ordering (e.g. the atom ID), so the same set of
+  // particles gives the same tree whatever order it comes in. fix rotsph/gravity gathers its
+  // atoms as such records and the tree reads them where they are.
+  void build(int n, const double *rec, int stride);
 
   // Where source i (input order) sits in the tree's order (for self-exclusion in field()).
   int sorted_index(int i) const { return rank_of_[i]; }
@@ -129,7 +128,6 @@ class GravityTree {
   GravityStats stats_;
   mutable long long cnt_nodes_ = 0, cnt_pairs_ = 0, cnt_split_ = 0;
 
-  template <class Source> void build_from(int n, Source src);
   int make_node(int level, int beg, int end, const std::vector<uint64_t> &keys, double side);
   void make_box(int idx);
   void classify(const Box &b, const std::vector<int> &xin, int depth);

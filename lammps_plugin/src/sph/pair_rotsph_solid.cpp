@@ -427,7 +427,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   static_assert(!(GRAD && BALS), "Balsara's switch needs the gradient before the forces");
   static_assert(FORCES || !(STRENGTH || AV || BALS || ASTR || COMPAT), "force terms without forces");
   double **x = atom->x, **v = atom->v, **f = atom->f;
-  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho, *csj = state.cs;
+  const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho, *cs = state.cs;
   const int nall = atom->nlocal + atom->nghost;
   if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
   if (FORCES && AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
@@ -459,7 +459,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     const int i = ilist[ii];
     const double xi = x[i][0], yi = x[i][1], zi = x[i][2];
     const double vxi = v[i][0], vyi = v[i][1], vzi = v[i][2];
-    const double hi = h[i], mi = rmass[i], rhoi = rho[i], ci = state.cs[i];
+    const double hi = h[i], mi = rmass[i], rhoi = rho[i], ci = cs[i];
     const double *qi = qstress[i];
     const double *ri = ASTR ? rstress[i] : nullptr;
     const int shi = BODY ? shear[i] : 0;
@@ -512,7 +512,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         const double D_pi = A * A * (0.5 * (rhoi + rho[j]));
         const double inv = 1.0 / (D_k * D_pi);
         F = num_k * (D_pi * inv);
-        pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + csj[j]) * A) * (D_k * inv);
+        pi_ij = hvr * (beta * hvr - alpha * 0.5 * (ci + cs[j]) * A) * (D_k * inv);
         if (BALS) pi_ij *= 0.5 * (bals[i] + bals[j]);
       } else {
         Kernel::grad_over_r_parts(r, hij, num_k, D_k);
