@@ -5,7 +5,11 @@
 #include "lammps.h"
 #include "modify.h"
 
+#include <cstdint>
+#include <cstring>
 #include <string>
+#include <sys/mman.h>
+#include <unistd.h>
 
 using namespace LAMMPS_NS;
 
@@ -72,6 +76,34 @@ void StateView::refresh(LAMMPS *lmp)
   divv = vec(11);
   D13 = vec(12);
   dD13 = vec(13);
+}
+
+namespace {
+  // madvise the whole pages within [begin, end) (bytes of one array)
+  void release_bytes(void *begin, void *end)
+  {
+    static const uintptr_t page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
+    const uintptr_t a = (reinterpret_cast<uintptr_t>(begin) + page - 1) & ~(page - 1);
+    const uintptr_t b = reinterpret_cast<uintptr_t>(end) & ~(page - 1);
+    if (b > a) madvise(reinterpret_cast<void *>(a), b - a, MADV_DONTNEED);
+  }
+  bool ghost_written(const char *name) { return !strcmp(name, "p") || !strcmp(name, "cs"); }
+}    // namespace
+
+void release_free_slots(LAMMPS *lmp)
+{
+  Atom *atom = lmp->atom;
+  const int n0 = atom->nlocal, n1 = atom->nmax;
+  if (n1 <= n0) return;
+  for (int k = 0; k < atom->ndvector; k++)
+    if (atom->dvector[k] && !atom->dvghost[k] && !ghost_written(atom->dvname[k]))
+      release_bytes(atom->dvector[k] + n0, atom->dvector[k] + n1);
+  for (int k = 0; k < atom->nivector; k++)
+    if (atom->ivector[k] && !atom->ivghost[k]) release_bytes(atom->ivector[k] + n0, atom->ivector[k] + n1);
+  // (the rows of a per-atom array are contiguous: memory->create's one block)
+  for (int k = 0; k < atom->ndarray; k++)
+    if (atom->darray[k] && !atom->daghost[k])
+      release_bytes(atom->darray[k][0] + (size_t) n0 * atom->dcols[k], atom->darray[k][0] + (size_t) n1 * atom->dcols[k]);
 }
 
 }    // namespace PyroSPH

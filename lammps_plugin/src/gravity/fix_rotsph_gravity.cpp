@@ -187,8 +187,12 @@ void FixRotSPHGravity::evaluate()
   const double t0 = MPI_Wtime(), c0 = platform::cputime();
   int nmine = 0;
   const int n = gather_sources(nmine);
+  last_sources = n;
+  last_mine = nmine;
   // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
   tree.build(n, gathered.data(), GATHER_W);
+  const bool held = !cache_name.empty();
+  if (held) std::vector<double>().swap(gathered);    // the tree has its own copy
   const double t1 = MPI_Wtime(), c1 = platform::cputime();
   walk(nmine);
   const double t2 = MPI_Wtime(), c2 = platform::cputime();
@@ -206,7 +210,15 @@ void FixRotSPHGravity::evaluate()
   // a rate of change across a merger would mix the masses before and after it (its sum over
   // the group would no longer be zero momentum): after one, the rates start again from 0
   // (a fresh fix, last_count -1: the atoms' own flags, 0 from a data file, kept in a restart file)
-  if (!cache_name.empty()) store_cache(last_count < 0 || count == last_count);
+  if (held) {
+    store_cache(last_count < 0 || count == last_count);
+    // held in the per-atom cache until the next evaluation: the tree and the field's buffers
+    // go back (at 100k particles on 2 ranks, ~25 MB per rank), so that they do not add to what
+    // the rest of the run and the Python side between runs hold
+    tree.release();
+    for (auto *v : {&acc, &pot}) std::vector<double>().swap(*v);
+    std::vector<int>().swap(local_idx);
+  }
   last_count = count;
   last_step = update->ntimestep;
   last_time = now();
@@ -404,8 +416,9 @@ double FixRotSPHGravity::compute_vector(int i)
 
 double FixRotSPHGravity::memory_usage()
 {
-  const double n = (double) gathered.size() / GATHER_W;
-  // the gathered records; the tree's sources (5 doubles and an index each) and nodes
+  // what an evaluation holds (with a held field, only while it runs): the gathered records, the
+  // tree's sources (5 doubles and an index each) and nodes, the field of this rank's atoms
+  const double n = (double) last_sources, nmine = (double) last_mine;
   return n * (GATHER_W + 5) * sizeof(double) + n * 4.0 + (double) tree.stats().nnodes * 256.0 +
-         (double) acc.size() * sizeof(double) * 4.0 / 3.0;
+         nmine * 4.0 * sizeof(double);
 }

@@ -61,6 +61,7 @@ class FixRotSPHGravity : public Fix {
   std::vector<double> gathered;    // GATHER_W values per group atom of every rank
   std::vector<int> counts, displs, local_idx;
   std::vector<double> acc, pot;
+  int last_sources = 0, last_mine = 0;    // of the last evaluation (memory_usage)
 
   static constexpr int GATHER_W = 6;    // gathered values per atom: x y z m h ID
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <type_traits>
 
 namespace PyroSPH {
 
@@ -123,6 +124,21 @@ namespace {
 GravityTree::GravityTree(const GravityTreeOptions &opt) : opt_(opt) {}
 
 // Records of `stride` doubles: x y z m h key (see the header).
+void GravityTree::release()
+{
+  auto drop = [](auto &v) { std::decay_t<decltype(v)>().swap(v); };
+  for (auto *v : {&px_, &py_, &pz_, &pm_, &ph_, &tx_, &ty_, &tz_, &th_, &tax_, &tay_, &taz_, &tpp_}) drop(*v);
+  drop(rank_of_);
+  drop(tid_);
+  drop(boxes_);
+  drop(nodes_);
+  drop(mom_);
+  drop(lm_);
+  drop(lp_);
+  drop(lx_);
+  n_ = 0;
+}
+
 void GravityTree::build(int n, const double *rec, int stride)
 {
   n_ = n;

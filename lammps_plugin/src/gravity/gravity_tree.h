@@ -91,6 +91,8 @@ class GravityTree {
 
   const GravityStats &stats() const { return stats_; }
   int size() const { return n_; }
+  // Free the tree and its scratch (the stats stay); the next build starts anew.
+  void release();
   const GravityTreeOptions &options() const { return opt_; }
 
   // Per-node data used by the walk (kept small: 64 bytes).

@@ -282,11 +282,14 @@ void PairRotSPHSolid::pointwise(int nall)
 // so gsum/msum are the shear sums and gsum + xsum the sums over every pair.
 template <int CORR, int BODY> void PairRotSPHSolid::zero_gradient_sums(int nall)
 {
-  for (int i = 0; i < nall; i++) {
+  const int nlocal = atom->nlocal;
+  for (int i = 0; i < nall; i++)
     for (int k = 0; k < 9; k++) gsum[i][k] = 0.0;
+  for (int i = 0; i < nlocal; i++) {
     if (CORR) for (int k = 0; k < 6; k++) msum[i][k] = 0.0;
     if (BODY) for (int k = 0; k < 15; k++) xsum[i][k] = 0.0;
   }
+  for (double &s : sink) s = 0.0;
 }
 
 // C = M^-1, or where M is near-singular the pseudo-inverse (pinv) or the identity (OpenSPH:
@@ -428,7 +431,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   static_assert(FORCES || !(STRENGTH || AV || BALS || ASTR || COMPAT), "force terms without forces");
   double **x = atom->x, **v = atom->v, **f = atom->f;
   const double *rmass = atom->rmass, *h = atom->radius, *rho = state.rho, *cs = state.cs;
-  const int nall = atom->nlocal + atom->nghost;
+  const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
   if (GRAD) zero_gradient_sums<CORR, BODY>(nall);
   if (FORCES && AV && !COMPAT) for (int i = 0; i < nall; i++) deav[i] = 0.0;
   const Pairs pl = pairs();
@@ -533,7 +536,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
         }
         if (BODY && shi >= 0 && shear[j] != shi) {
           // a left-out pair of a shear particle (another body, or j without shear): rare, in memory
-          double *xi15 = xsum[i], *xj = xsum[j];
+          double *xi15 = xsum_row(i, nlocal), *xj = xsum_row(j, nlocal);
           for (int k = 0; k < 9; k++) {
             xi15[k] -= volj * t[k];
             xj[k] -= voli * t[k];
@@ -545,8 +548,8 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
             }
         } else {
           // a shear pair, or (i carries no shear) a left-out one whose i part stays in gi
-          double *gj = (BODY && shi < 0) ? xsum[j] : gsum[j];
-          double *mj = (BODY && shi < 0) ? xsum[j] + 9 : (CORR ? msum[j] : nullptr);
+          double *gj = (BODY && shi < 0) ? xsum_row(j, nlocal) : gsum[j];
+          double *mj = (BODY && shi < 0) ? xsum_row(j, nlocal) + 9 : (CORR ? msum_row(j, nlocal) : nullptr);
           for (int k = 0; k < 9; k++) {
             gi[k] -= volj * t[k];
             gj[k] -= voli * t[k];
@@ -619,8 +622,8 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     }
     if (FORCES && AV && !COMPAT) deav[i] += dei;
     if (GRAD) {
-      double *gsi = (BODY && shi < 0) ? xsum[i] : gsum[i];
-      double *msi = (BODY && shi < 0) ? xsum[i] + 9 : (CORR ? msum[i] : nullptr);
+      double *gsi = (BODY && shi < 0) ? xsum_row(i, nlocal) : gsum[i];
+      double *msi = (BODY && shi < 0) ? xsum_row(i, nlocal) + 9 : (CORR ? msum_row(i, nlocal) : nullptr);
       for (int k = 0; k < 9; k++) gsi[k] += gi[k];
       if (CORR) for (int k = 0; k < 6; k++) msi[k] += Mi[k];
     }

@@ -87,7 +87,7 @@ class PairRotSPHSolid : public Pair {
   double *vol = nullptr;          // m / rho [m^3]: one division per atom, not per pair
   double **qstress = nullptr;    // sigma / rho^2 (Voigt 6)
   double **rstress = nullptr;    // artificial stress R (Voigt 6)
-  double **msum = nullptr;       // correction-tensor sums (Voigt 6)
+  double **msum = nullptr;       // correction-tensor sums (Voigt 6): local rows only (below)
   double **gsum = nullptr;       // velocity-gradient sums (9)
   double *deav = nullptr;        // AV heating
   // compatible energy, per local + ghost atom: v and delta = v - vold of the last final kick (6),
@@ -102,7 +102,13 @@ class PairRotSPHSolid : public Pair {
   // the type), and the gradient (9) + correction (6) sums of the pairs left out of the shear sums
   double *pq = nullptr;
   int *shear = nullptr;    // body (type) if the particle carries shear, else -1
-  double **xsum = nullptr;
+  double **xsum = nullptr;    // local rows only (below)
+  // msum's and xsum's rows are read for local atoms only, so a ghost's share of a pair goes to
+  // this sink instead: their ghost rows (a third to a half of nmax on 2 ranks) are never
+  // touched and take no memory. (gsum's are: they are the kick rows, forwarded to ghosts.)
+  double sink[15] = {};
+  double *msum_row(int i, int nlocal) { return i < nlocal ? msum[i] : sink; }
+  double *xsum_row(int i, int nlocal) { return i < nlocal ? xsum[i] : sink; }
 
   // compatible energy: pairwise forces of the last evaluation, in neighbour-list order
   PyroSPH::PairForces fpair_store;    // compatible energy: forces of the pairs within reach
