@@ -93,17 +93,26 @@ namespace {
 void release_free_slots(LAMMPS *lmp)
 {
   Atom *atom = lmp->atom;
-  const int n0 = atom->nlocal, n1 = atom->nmax;
-  if (n1 <= n0) return;
+  // arrays that ghosts carry (and p, c_s): nothing past nlocal + nghost; the others: past nlocal
+  const int nlocal = atom->nlocal, nall = nlocal + atom->nghost, nmax = atom->nmax;
+  auto first = [&](bool ghost) { return ghost ? nall : nlocal; };
   for (int k = 0; k < atom->ndvector; k++)
-    if (atom->dvector[k] && !atom->dvghost[k] && !ghost_written(atom->dvname[k]))
-      release_bytes(atom->dvector[k] + n0, atom->dvector[k] + n1);
+    if (atom->dvector[k]) {
+      const int n0 = first(atom->dvghost[k] || ghost_written(atom->dvname[k]));
+      if (n0 < nmax) release_bytes(atom->dvector[k] + n0, atom->dvector[k] + nmax);
+    }
   for (int k = 0; k < atom->nivector; k++)
-    if (atom->ivector[k] && !atom->ivghost[k]) release_bytes(atom->ivector[k] + n0, atom->ivector[k] + n1);
+    if (atom->ivector[k]) {
+      const int n0 = first(atom->ivghost[k]);
+      if (n0 < nmax) release_bytes(atom->ivector[k] + n0, atom->ivector[k] + nmax);
+    }
   // (the rows of a per-atom array are contiguous: memory->create's one block)
   for (int k = 0; k < atom->ndarray; k++)
-    if (atom->darray[k] && !atom->daghost[k])
-      release_bytes(atom->darray[k][0] + (size_t) n0 * atom->dcols[k], atom->darray[k][0] + (size_t) n1 * atom->dcols[k]);
+    if (atom->darray[k]) {
+      const int n0 = first(atom->daghost[k]);
+      const size_t c = atom->dcols[k];
+      if (n0 < nmax) release_bytes(atom->darray[k][0] + n0 * c, atom->darray[k][0] + nmax * c);
+    }
 }
 
 }    // namespace PyroSPH

@@ -27,12 +27,13 @@ struct StateView {
   void refresh(LAMMPS_NS::LAMMPS *lmp);
 };
 
-// Give the pages of every per-atom custom array that ghosts do not carry (not `ghost yes`)
-// beyond its local slots back to the system. LAMMPS's fix property/atom zeroes each array up to
-// nmax whenever it grows, and nmax covers the ghost slots too (a third to a half of them on
-// 2 ranks), which no code reads in these arrays. Released pages read as zeros again, the value
-// property/atom gives a new slot. Call after atoms moved (a neighbour rebuild). p and c_s are
-// left alone: the pair style writes them for ghosts.
+// Give the pages of the per-atom custom arrays past their live slots back to the system: past
+// nlocal for those that ghosts do not carry (not `ghost yes`), past nlocal + nghost for the
+// others. LAMMPS's fix property/atom zeroes each array up to nmax whenever it grows, and nmax
+// covers the ghost slots (a third to a half of them on 2 ranks) and a margin of up to 16,384
+// slots, which no code reads. A released page reads as zeros again, the value property/atom
+// gives a new slot. Call after atoms moved (a neighbour rebuild). The pair style writes p and
+// c_s for ghosts, so theirs count as arrays that ghosts carry.
 void release_free_slots(LAMMPS_NS::LAMMPS *lmp);
 
 }    // namespace PyroSPH

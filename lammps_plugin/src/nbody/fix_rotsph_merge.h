@@ -105,7 +105,6 @@ class FixRotSPHMerge : public Fix {
     tagint partner;   // this step: the sphere it last bounced off (0: none)
   };
   std::vector<GSphere> gs;                 // gathered live spheres, sorted by ID
-  std::vector<double> gsend, grecv;
   std::vector<int> gcounts, gdispls;
   std::vector<std::pair<int, int>> gpairs; // candidate pairs (indices into gs, a < b)
   double search_pairs = 0.0, search_prims = 0.0;    // last step: pairs tested, path segments

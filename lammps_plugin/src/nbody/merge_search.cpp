@@ -12,6 +12,7 @@
 #include "update.h"
 
 #include <algorithm>
+#include <type_traits>
 #include <cmath>
 #include <climits>
 #include <cstdint>
@@ -58,53 +59,53 @@ void FixRotSPHMerge::find_candidates()
 // search swept
 
 // Every rank gets all live spheres of the group, sorted by atom ID (the same array everywhere).
+// Each rank writes its own spheres into gs where the all-gather puts them, and the all-gather
+// moves whole records (no send or receive buffer: at 100k spheres on 2 ranks they held 24 MB
+// per rank, a fifth of the N-body phase's peak).
 void FixRotSPHMerge::gather_live()
 {
-  constexpr int W = 18;    // tag x v omega f torque m r
   const int nlocal = atom->nlocal;
   const int *mask = atom->mask;
   double **x = atom->x, **v = atom->v, **w = atom->omega, **f = atom->f, **t = atom->torque;
-  gsend.clear();
-  for (int i = 0; i < nlocal; i++) {
-    if (!(mask[i] & groupbit)) continue;
-    gsend.push_back((double) atom->tag[i]);
-    for (double **a : {x, v, w, f, t})
-      for (int k = 0; k < 3; k++) gsend.push_back(a[i][k]);
-    gsend.push_back(atom->rmass[i]);
-    gsend.push_back(atom->radius[i]);
-  }
+  int nmine = 0;
+  for (int i = 0; i < nlocal; i++)
+    if (mask[i] & groupbit) nmine++;
   const int nprocs = comm->nprocs;
   gcounts.resize(nprocs);
   gdispls.resize(nprocs);
-  int nw = (int) gsend.size();
-  MPI_Allgather(&nw, 1, MPI_INT, gcounts.data(), 1, MPI_INT, world);
+  MPI_Allgather(&nmine, 1, MPI_INT, gcounts.data(), 1, MPI_INT, world);
   long long total = 0;
   for (int p = 0; p < nprocs; p++) {
     gdispls[p] = (int) total;
     total += gcounts[p];
   }
-  if (total > (long long) INT_MAX) error->all(FLERR, "fix rotsph/merge: too many spheres ({}) to gather", total / W);
-  grecv.resize((size_t) total);
-  MPI_Allgatherv(gsend.data(), nw, MPI_DOUBLE, grecv.data(), gcounts.data(), gdispls.data(), MPI_DOUBLE, world);
-  const int n = (int) (total / W);
-  gs.resize(n);
-  for (int j = 0; j < n; j++) {
-    const double *b = &grecv[(size_t) W * j];
-    GSphere &g = gs[j];
-    g.tag = (tagint) b[0];
-    for (int k = 0; k < 3; k++) {
-      g.x[k] = b[1 + k];
-      g.v[k] = b[4 + k];
-      g.w[k] = b[7 + k];
-      g.f[k] = b[10 + k];
-      g.t[k] = b[13 + k];
+  if (total > (long long) INT_MAX) error->all(FLERR, "fix rotsph/merge: too many spheres ({}) to gather", total);
+  gs.resize((size_t) total);
+  GSphere *mine = gs.data() + gdispls[comm->me];
+  for (int i = 0, k = 0; i < nlocal; i++) {
+    if (!(mask[i] & groupbit)) continue;
+    GSphere &g = mine[k++];
+    g.tag = atom->tag[i];
+    for (int c = 0; c < 3; c++) {
+      g.x[c] = x[i][c];
+      g.v[c] = v[i][c];
+      g.w[c] = w[i][c];
+      g.f[c] = f[i][c];
+      g.t[c] = t[i][c];
     }
-    g.m = b[16];
-    g.r = b[17];
+    g.m = atom->rmass[i];
+    g.r = atom->radius[i];
     g.tev = -1.0;
     g.virt = false;
     g.partner = 0;
   }
+  // one record = the struct's bytes (trivially copyable; the same build on every rank)
+  static_assert(std::is_trivially_copyable<GSphere>::value, "GSphere is sent as bytes");
+  MPI_Datatype rec;
+  MPI_Type_contiguous((int) sizeof(GSphere), MPI_BYTE, &rec);
+  MPI_Type_commit(&rec);
+  MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, gs.data(), gcounts.data(), gdispls.data(), rec, world);
+  MPI_Type_free(&rec);
   std::sort(gs.begin(), gs.end(), [](const GSphere &a, const GSphere &b) { return a.tag < b.tag; });
 }
 
