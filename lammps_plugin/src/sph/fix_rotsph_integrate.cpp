@@ -213,7 +213,7 @@ void FixRotSPHIntegrate::post_neighbor()
     for (int k = 0; k < 3; k++) X.xhold[i][k] = x[i][k];
     X.hhold[i] = atom->radius[i];
   }
-  PyroSPH::release_free_slots(lmp);    // atoms moved: the slots past nlocal hold nothing
+  PyroSPH::release_free_slots(lmp);    // atoms moved: the pages of the free slots go back (state.h)
 }
 
 void FixRotSPHIntegrate::initial_integrate(int)
