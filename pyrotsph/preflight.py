@@ -1,8 +1,9 @@
 """``pyrotsph check``: a scene's pre-flight. What it resolves to before anything runs (Q/Q*_D, the
-SPH particle counts of target and impactor, the lengths of the phases, a rough cost) and warnings
-for scenes that are valid but implausible (:data:`PLAUSIBLE`): a diameter of 1 m where 1 km was
-meant, an impactor larger than its target, a spin above the critical rate, a density of a gas or
-of a neutron star, end times of years. Warnings are not errors (``--strict`` makes them errors).
+SPH particle counts of target and impactor, the lengths of the phases, a rough cost and memory)
+and warnings for scenes that are valid but implausible (:data:`PLAUSIBLE`): a diameter of 1 m
+where 1 km was meant, an impactor larger than its target, a spin above the critical rate, a
+density of a gas or of a neutron star, end times of years. Warnings are not errors (``--strict``
+makes them errors).
 
     from pyrotsph.preflight import preflight
     from pyrotsph.scene import load_scene
@@ -23,6 +24,15 @@ PLAUSIBLE = {"min_diameter_m": 10.0, "density_kg_m3": (100.0, 20000.0), "max_end
 #: second, and N-body seconds per step and hand-off sphere
 SPH_RATE = 1.5e5
 NBODY_SECONDS_PER_SPHERE_STEP = 2e-7
+#: the rough peak memory per rank: MEMORY_START_UP_B (Python with its modules, LAMMPS and the plugin,
+#: before any particle; benchmarks/results/convergence/rows.jsonl, empty_rss_bytes) plus, per SPH
+#: particle, MEMORY_DISTRIBUTED_B / ranks + MEMORY_REPLICATED_B: the peak of the run's largest phase,
+#: the fragmentation phase, of the default scene at 100k particles on 1 and 2 ranks
+#: (benchmarks/memory_phases.py; docs/performance.md, "Memory"), solved for the part that the ranks
+#: share and the part that each holds whole (the gravity tree, the gathered state, the ghosts)
+MEMORY_START_UP_B = 112e6
+MEMORY_DISTRIBUTED_B = 1340.0
+MEMORY_REPLICATED_B = 1010.0
 #: the target is cut from its lattice exactly up to this many particles (beyond: as asked)
 EXACT_COUNT_UP_TO = 5_000_000
 
@@ -132,6 +142,7 @@ def preflight(scene, *, output_check=True) -> dict:
     info["lengths_s"] = {"stabilization": st.time if st.enabled else 0.0, "sph": scene.numerics.end_time,
                          "nbody": t_nb if re.enabled else 0.0, "nbody_automatic": auto and re.enabled}
     info["cost"] = _cost(scene, n, info["lengths_s"])
+    info["memory"] = memory(n["total"])
     info["resolution"] = resolution(scene.target.particles)
     warnings = warnings_of(scene)
     if output_check:
@@ -163,6 +174,23 @@ def _cost(scene, n, lengths) -> dict:
             "sph_particle_steps": sph, "nbody_steps": nb_steps, "nbody_s": s_nb, "core_hours": total / 3600.0,
             "basis": f"CFL steps x particles at {SPH_RATE:g} particle-steps per core-second (SPH), the N-body "
                      f"phase at dt_max; rough: a factor of ~5"}
+
+
+def memory(particles: int, ranks=(1, 2)) -> dict:
+    """The rough peak memory [bytes] per rank of a run with this many SPH particles on each rank
+    count (:data:`MEMORY_DISTRIBUTED_B`): measured on the default scene at 100k particles on 1 and
+    2 ranks; for other scenes, sizes and rank counts a guide (the ghosts' share depends on the
+    scene and grows with the rank count)."""
+    per_rank = {int(p): MEMORY_START_UP_B + particles * (MEMORY_DISTRIBUTED_B / p + MEMORY_REPLICATED_B)
+                for p in ranks}
+    return {"per_rank_bytes": per_rank,
+            "basis": f"{MEMORY_START_UP_B / 1e6:.0f} MB start-up + N x ({MEMORY_DISTRIBUTED_B:g} B / ranks + "
+                     f"{MEMORY_REPLICATED_B:g} B) per rank: the fragmentation phase's peak, default scene, 100k "
+                     f"particles, 1 and 2 ranks (docs/performance.md, Memory)"}
+
+
+def _bytes(b) -> str:
+    return f"{b / 1e9:.2g} GB" if b >= 1e9 else f"{b / 1e6:.0f} MB"
 
 
 def resolution_table() -> dict:
@@ -269,6 +297,13 @@ def report(info) -> str:
     lines.append(f"  cost      {_core_time(c['core_hours'])} (set-up aside): SPH ~{c['sph_steps']:.3g} steps x "
                  f"{n['total']} particles, stabilisation {c['stabilization_particle_steps']:.3g} particle-steps, "
                  f"N-body ~{c['nbody_steps']:.3g} steps ({nb_cost}); rough, a factor of ~5")
+    mem = info.get("memory")
+    if mem:
+        per = mem["per_rank_bytes"]
+        lines.append("  memory    peak ~" + ", ".join(f"{_bytes(b)} per rank on {p} rank{'s' if p > 1 else ''}"
+                                               for p, b in sorted(per.items()))
+                     + f" ({_bytes(MEMORY_START_UP_B)} of it the start-up); rough: measured at 100k on the "
+                       "default scene")
     lines += _resolution_lines(info.get("resolution") or {}, t["particles"])
     for d in info.get("auto") or []:
         lines.append(f"  auto      {d['field']}: {d['reason']}")

@@ -32,7 +32,7 @@ def test_check_reports_what_the_run_will_be(tmp_path, capsys):
     n = info["particles"]
     assert f"{n['target']} SPH particles" in text and f"{n['impactor']} SPH particles" in text
     assert info["lengths_s"] == {"stabilization": 2.0, "sph": 0.6, "nbody": 600.0, "nbody_automatic": False}
-    assert "SPH 0.6 s" in text and "N-body 600 s" in text and "cost " in text
+    assert "SPH 0.6 s" in text and "N-body 600 s" in text and "cost " in text and "memory    peak ~" in text
     # the counts and the cost against the run itself
     assert main(["run", str(path), "--no-progress"]) == 0
     with h5py.File(tmp_path / "out" / "fragmentation.h5", "r") as f:
@@ -125,3 +125,23 @@ def test_the_resolution_error_is_the_convergence_study_s():
     text = "\n".join(preflight._resolution_lines(preflight.resolution(20000, table), 20000))
     line = next(x for x in text.splitlines() if "default scene" in x)
     assert f"M_LR {100 * lr['error']['20000']:.0f} %, " in line and " at 20k " in line
+
+
+def test_the_memory_estimate_is_the_measured_peak():
+    """pyrotsph check's memory estimate per rank is the measured peak of the run's largest phase,
+    the default scene's fragmentation phase at 100k particles on 1 and 2 ranks (the latest rows of
+    benchmarks/results/memory_phases.json), solved for the share that the ranks divide and the
+    share that each rank holds whole; the constants are those two, rounded to 10 B."""
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    rows = json.load(open(os.path.join(root, "benchmarks", "results", "memory_phases.json")))
+    latest = {r["ranks"]: r for r in rows if "fragmentation" in r["phases"] and r["requested_particles"] == 100000}
+    per = {p: sum(latest[p]["phases"]["fragmentation"]["peak_rss_over_empty_bytes"]) / latest[p]["particles"]
+           for p in (1, 2)}
+    assert preflight.MEMORY_DISTRIBUTED_B == pytest.approx(2 * per[1] - per[2], abs=5)
+    assert preflight.MEMORY_REPLICATED_B == pytest.approx(per[2] - per[1], abs=5)
+    for p in (1, 2):
+        n = latest[p]["particles"]
+        est = preflight.memory(n)["per_rank_bytes"][p] - preflight.MEMORY_START_UP_B
+        assert est * p == pytest.approx(per[p] * n, rel=5e-3)  # the ranks' sum (constants rounded to 10 B)
