@@ -18,14 +18,16 @@ namespace PyroSPH {
 namespace {
   struct Spec {
     const char *name;
-    int cols;    // 0 = vector
-    bool ghost;
+    int cols;              // 0 = vector
+    bool ghost;            // forwarded to ghosts (fix property/atom ... ghost yes)
+    bool ghost_written;    // not forwarded, but the pair style writes it for ghosts (pointwise)
   };
-  const Spec specs[] = {{"rho", 0, true},  {"e", 0, true},     {"S", 6, true},   {"D", 0, true},
-                        {"drho", 0, false}, {"de", 0, false},  {"dS", 6, false}, {"dD", 0, false},
-                        {"dh", 0, false},   {"p", 0, false},   {"cs", 0, false}, {"divv", 0, false},
+  const Spec specs[] = {{"rho", 0, true, false},   {"e", 0, true, false},    {"S", 6, true, false},
+                        {"D", 0, true, false},     {"drho", 0, false, false}, {"de", 0, false, false},
+                        {"dS", 6, false, false},   {"dD", 0, false, false},  {"dh", 0, false, false},
+                        {"p", 0, false, true},     {"cs", 0, false, true},   {"divv", 0, false, false},
                         // fracture: s = D^(1/3), the integrated damage variable, and ds/dt
-                        {"D13", 0, false},  {"dD13", 0, false}};
+                        {"D13", 0, false, false},  {"dD13", 0, false, false}};
 
   int lookup(LAMMPS *lmp, const Spec &s)
   {
@@ -87,7 +89,12 @@ namespace {
     const uintptr_t b = reinterpret_cast<uintptr_t>(end) & ~(page - 1);
     if (b > a) madvise(reinterpret_cast<void *>(a), b - a, MADV_DONTNEED);
   }
-  bool ghost_written(const char *name) { return !strcmp(name, "p") || !strcmp(name, "cs"); }
+  bool ghost_written(const char *name)
+  {
+    for (const auto &s : specs)
+      if (s.ghost_written && !strcmp(name, s.name)) return true;
+    return false;
+  }
 }    // namespace
 
 void release_free_slots(LAMMPS *lmp)

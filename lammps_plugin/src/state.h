@@ -32,8 +32,8 @@ struct StateView {
 // others. LAMMPS's fix property/atom zeroes each array up to nmax whenever it grows, and nmax
 // covers the ghost slots (a third to a half of them on 2 ranks) and a margin of up to 16,384
 // slots, which no code reads. A released page reads as zeros again, the value property/atom
-// gives a new slot. Call after atoms moved (a neighbour rebuild). The pair style writes p and
-// c_s for ghosts, so theirs count as arrays that ghosts carry.
+// gives a new slot. Call after atoms moved (a neighbour rebuild). The state arrays that the
+// pair style writes for ghosts (p, c_s: `ghost_written` in state.cpp's table) count as carried.
 void release_free_slots(LAMMPS_NS::LAMMPS *lmp);
 
 }    // namespace PyroSPH
