@@ -114,9 +114,14 @@ def main(argv=None):
         row["phases"][phase] = {"peak_rss_over_empty_bytes": r["peak_rss_over_empty_bytes"], "wall_s": r["wall_s"]}
     import h5py
 
-    with h5py.File(os.path.join(out, "fragmentation.h5"), "r") as f:
-        g = f["snapshots"][sorted(f["snapshots"])[0]]
-        row["particles"] = int(len(g["type"]))
+    frag = os.path.join(out, "fragmentation.h5")
+    if os.path.exists(frag):  # the run's particles: the target and the impactor
+        with h5py.File(frag, "r") as f:
+            row["particles"] = int(len(f["snapshots"][sorted(f["snapshots"])[0]]["type"]))
+    else:  # the stabilisation alone: the target's
+        cached = [c for c in os.listdir(_cache(a.particles, a.seed)) if c.endswith(".h5")]
+        with h5py.File(os.path.join(_cache(a.particles, a.seed), cached[0]), "r") as f:
+            row["particles"] = int(len(f["state"]["id"]))
     for phase, p in row["phases"].items():
         p["kB_per_particle_all_ranks"] = sum(p["peak_rss_over_empty_bytes"]) / row["particles"] / 1e3
         print(f"{phase:16s} peak per rank {', '.join(f'{b / 1e6:.1f}' for b in p['peak_rss_over_empty_bytes'])} MB, "

@@ -1,5 +1,7 @@
 #include "state.h"
 
+#include "pages.h"
+
 #include "atom.h"
 #include "error.h"
 #include "lammps.h"
@@ -8,8 +10,6 @@
 #include <cstdint>
 #include <cstring>
 #include <string>
-#include <sys/mman.h>
-#include <unistd.h>
 
 using namespace LAMMPS_NS;
 
@@ -81,14 +81,6 @@ void StateView::refresh(LAMMPS *lmp)
 }
 
 namespace {
-  // madvise the whole pages within [begin, end) (bytes of one array)
-  void release_bytes(void *begin, void *end)
-  {
-    static const uintptr_t page = static_cast<uintptr_t>(sysconf(_SC_PAGESIZE));
-    const uintptr_t a = (reinterpret_cast<uintptr_t>(begin) + page - 1) & ~(page - 1);
-    const uintptr_t b = reinterpret_cast<uintptr_t>(end) & ~(page - 1);
-    if (b > a) madvise(reinterpret_cast<void *>(a), b - a, MADV_DONTNEED);
-  }
   bool ghost_written(const char *name)
   {
     for (const auto &s : specs)
@@ -106,19 +98,19 @@ void release_free_slots(LAMMPS *lmp)
   for (int k = 0; k < atom->ndvector; k++)
     if (atom->dvector[k]) {
       const int n0 = first(atom->dvghost[k] || ghost_written(atom->dvname[k]));
-      if (n0 < nmax) release_bytes(atom->dvector[k] + n0, atom->dvector[k] + nmax);
+      if (n0 < nmax) release_pages(atom->dvector[k] + n0, atom->dvector[k] + nmax);
     }
   for (int k = 0; k < atom->nivector; k++)
     if (atom->ivector[k]) {
       const int n0 = first(atom->ivghost[k]);
-      if (n0 < nmax) release_bytes(atom->ivector[k] + n0, atom->ivector[k] + nmax);
+      if (n0 < nmax) release_pages(atom->ivector[k] + n0, atom->ivector[k] + nmax);
     }
   // (the rows of a per-atom array are contiguous: memory->create's one block)
   for (int k = 0; k < atom->ndarray; k++)
     if (atom->darray[k]) {
       const int n0 = first(atom->daghost[k]);
       const size_t c = atom->dcols[k];
-      if (n0 < nmax) release_bytes(atom->darray[k][0] + n0 * c, atom->darray[k][0] + nmax * c);
+      if (n0 < nmax) release_pages(atom->darray[k][0] + n0 * c, atom->darray[k][0] + nmax * c);
     }
 }
 

@@ -152,7 +152,9 @@ def _digest(st: dict, escaped) -> str:
     for d in [st] + list(escaped):
         for k in sorted(d):
             a = np.ascontiguousarray(d[k])
-            h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+            # the array's own buffer, not a bytes copy (and a concatenated second one): 10 MB at 100k
+            h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
+            h.update(a.reshape(-1).view(np.uint8) if a.size else b"")
     return h.hexdigest()
 
 

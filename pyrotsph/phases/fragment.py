@@ -215,19 +215,22 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     if start is not None and start.finished:
         return _already_done(scene, start, results, t_wall0)
     tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
+    parts = [tgt] + ([impactor_particles(scene, tgt)] if start is None and scene.impactor is not None else [])
+    del tgt  # (only parts holds it, and only until the atoms are made)
     _log(physics_summary(scene, "fragmentation"))
     R = 0.5 * scene.target.diameter
     T = scene.numerics.end_time
     snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
     if start is None:  # the target and the impactor at t = 0
-        parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
         run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=box_half(scene))
+        del parts  # the atoms hold the target now (14 MB per rank at 100k, held to the end before)
         t0, snap_next = 0.0, 0
         # set-up: forces, derivatives, gravity energy and the first time step, which already
         # lands on the first chunk's end (_chunk), as the set-up of a chunk's own run would
         run.advance(0, until=float(snap_times[1]) if len(snap_times) > 1 else T)
         st = run.state()
     else:
+        del parts
         _log(f"resuming from the checkpoint at t = {start.time:.4g} s (step {start.step})")
         run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
     res = _open_results(scene, results, start, t0, comm)

@@ -276,7 +276,8 @@ def _fingerprint(s: Spheres) -> str:
 
     h = hashlib.sha1()
     for a in (s.id, s.m, s.r, s.x, s.v, s.omega):
-        h.update(np.ascontiguousarray(a).tobytes())
+        a = np.ascontiguousarray(a)
+        h.update(a.reshape(-1).view(np.uint8) if a.size else b"")  # (its buffer, not a bytes copy)
     return h.hexdigest()
 
 

@@ -198,10 +198,13 @@ void GravityTree::build(int n, const double *rec, int stride)
     ph_[s] = opt_.soft != Softening::None ? r(i)[4] : 0.0;
   }
   std::vector<Item>().swap(items);    // (not held through the node build)
-  nodes_.reserve(n / 2 + 16);
-  mom_.reserve(n / 2 + 16);
+  // the nodes' arrays at their exact size (256 B a node, about one node per two particles): grown
+  // by doubling, they held up to twice that, and the old and the new copy while they regrew
+  const size_t nn = count_nodes(0, 0, n, keys);
+  nodes_.reserve(nn);
+  mom_.reserve(nn);
   boxes_.clear();
-  boxes_.reserve(n / 2 + 16);
+  boxes_.reserve(nn);
   make_node(0, 0, n, keys, side);
   stats_.nnodes = (int) nodes_.size();
 }
@@ -242,6 +245,26 @@ int GravityTree::make_node(int level, int beg, int end, const std::vector<uint64
   }
   nodes_[idx].next = (int) nodes_.size();
   return idx;
+}
+
+// The number of nodes make_node makes for the same range (the same splits, nothing computed).
+size_t GravityTree::count_nodes(int level, int beg, int end, const std::vector<uint64_t> &keys) const
+{
+  const int leaf_size = std::max(1, opt_.leaf_size);
+  while (end - beg > leaf_size && level < KEY_BITS && child_of(keys[beg], level) == child_of(keys[end - 1], level))
+    level++;
+  size_t count = 1;
+  if (end - beg <= leaf_size || level >= KEY_BITS) return count;
+  int b = beg;
+  while (b < end) {
+    const int c = child_of(keys[b], level);
+    const int e = (int) (std::partition_point(keys.begin() + b, keys.begin() + end,
+                                              [&](uint64_t k) { return child_of(k, level) <= c; }) -
+                         keys.begin());
+    count += count_nodes(level + 1, b, e, keys);
+    b = e;
+  }
+  return count;
 }
 
 void GravityTree::make_box(int idx)

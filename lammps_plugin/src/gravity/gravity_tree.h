@@ -30,6 +30,7 @@
 #ifndef PYROTSPH_GRAVITY_TREE_H
 #define PYROTSPH_GRAVITY_TREE_H
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -131,6 +132,7 @@ class GravityTree {
   mutable long long cnt_nodes_ = 0, cnt_pairs_ = 0, cnt_split_ = 0;
 
   int make_node(int level, int beg, int end, const std::vector<uint64_t> &keys, double side);
+  size_t count_nodes(int level, int beg, int end, const std::vector<uint64_t> &keys) const;
   void make_box(int idx);
   void classify(const Box &b, const std::vector<int> &xin, int depth);
   template <int ORDER, int SOFT> void descend(int tn, int t0, int t1, const std::vector<int> &xin, int depth);

@@ -2,10 +2,12 @@
 #include "pair_list.h"
 
 #include "hot.h"
+#include "pages.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <new>
 #if defined(__GNUC__) && defined(__x86_64__)
 #include <immintrin.h>
 #define PYROTSPH_SCAN_AVX512 1
@@ -235,14 +237,14 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
     if (q1 <= q0) return;
     // room for every candidate, + 8 for the vector loop's whole stores
     const std::size_t room = static_cast<std::size_t>(q1 - q0) + 8;
-    if (npairs_ + room > neigh_.size()) neigh_.resize(std::max(2 * neigh_.size(), npairs_ + room) + 1024);
+    if (npairs_ + room > neigh_.cap) neigh_.fit(std::max(neigh_.cap + neigh_.cap / 2, npairs_ + room) + 1024);
     const double xi = PX[p], yi = PY[p], zi = PZ[p], hsk = PH[p] + skin;
-    int *out = neigh_.data() + npairs_;
+    int *out = neigh_.data + npairs_;
     const int *I = idx_.data();
 #ifdef PYROTSPH_SCAN_AVX512
     if (vec) {
       out = scan8(PX, PY, PZ, PH, F, I, q0, q1, xi, yi, zi, hsk, skip, out);
-      npairs_ = static_cast<std::size_t>(out - neigh_.data());
+      npairs_ = static_cast<std::size_t>(out - neigh_.data);
       return;
     }
 #endif
@@ -253,7 +255,7 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
       *out = I[q];
       out += (dx * dx + dy * dy + dz * dz <= cut * cut) & ((F[q] & skip) == 0);
     }
-    npairs_ = static_cast<std::size_t>(out - neigh_.data());
+    npairs_ = static_cast<std::size_t>(out - neigh_.data);
   };
   auto close_list = [&](int p, std::size_t off) {
     const int i = idx_[p];
@@ -315,22 +317,40 @@ PYROTSPH_HOT void PairList::build(int nlocal, int nall, const double *const *x, 
       }
     close_list(p, off);
   }
-  for (const int i : ilist_) first_[i] = neigh_.data() + off_[i];
-  // a list that shrank keeps at most twice its size
-  if (neigh_.size() > 2 * npairs_ + 4096) {
-    neigh_.resize(npairs_);
-    neigh_.shrink_to_fit();
-    for (const int i : ilist_) first_[i] = neigh_.data() + off_[i];
-  }
+  for (const int i : ilist_) first_[i] = neigh_.data + off_[i];
+  // a list that shrank (atoms removed, h smaller) gives back the pages it no longer writes
+  neigh_.release_after(npairs_ + 8);
+  release_scratch();
+}
+
+void PairList::release_scratch()
+{
+  auto rel = [](auto &v) {
+    if (v.capacity()) release_pages(v.data(), v.data() + v.capacity());
+  };
+  rel(key_), rel(key2_), rel(ckey_), rel(idx_), rel(idx2_), rel(flag_), rel(cstart_), rel(rowfirst_);
+  rel(pos_), rel(hq_), rel(off_);
+}
+
+void PairList::Entries::fit(std::size_t n)
+{
+  if (n <= cap) return;
+  void *p = std::realloc(data, n * sizeof(int));    // large blocks: mremap, no copy
+  if (!p) throw std::bad_alloc();
+  data = static_cast<int *>(p);
+  cap = n;
+}
+
+void PairList::Entries::release_after(std::size_t n)
+{
+  if (n < cap) release_pages(data + n, data + cap);
 }
 
 double PairList::bytes() const
 {
-  return double(ilist_.capacity() + numneigh_.capacity() + neigh_.capacity() + idx_.capacity() +
-                idx2_.capacity() + flag_.capacity() + cstart_.capacity() + rowfirst_.capacity()) * sizeof(int) +
-      double(first_.capacity()) * sizeof(int *) + double(off_.capacity()) * sizeof(std::size_t) +
-      double(key_.capacity() + key2_.capacity() + ckey_.capacity()) * sizeof(uint64_t) +
-      double(pos_.capacity() + hq_.capacity()) * sizeof(double);
+  // what is held between builds (the scratch's pages are given back after each)
+  return double(ilist_.capacity() + numneigh_.capacity() + npairs_) * sizeof(int) +
+      double(first_.capacity()) * sizeof(int *);
 }
 
 }    // namespace PyroSPH

@@ -17,6 +17,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstdlib>
 #include <vector>
 
 namespace PyroSPH {
@@ -38,16 +39,33 @@ class PairList {
  private:
   int nall_ = -1;
   std::size_t npairs_ = 0;    // entries of neigh_ in use
-  std::vector<int> ilist_, numneigh_, neigh_;
+  std::vector<int> ilist_, numneigh_;
+  // the lists' entries, one after the other: malloc'd and grown by realloc, never zero-filled, so
+  // only the entries written take memory (a std::vector's resize zeroes its new room, and it
+  // grew by doubling: up to 2x the entries resident, and 3x while it copied)
+  struct Entries {
+    int *data = nullptr;
+    std::size_t cap = 0;
+    Entries() = default;
+    Entries(const Entries &) = delete;
+    Entries &operator=(const Entries &) = delete;
+    ~Entries() { std::free(data); }
+    void fit(std::size_t n);             // room for n entries (keeps the first ones)
+    void release_after(std::size_t n);   // give the whole pages past entry n back
+  } neigh_;
   std::vector<int *> first_;
   std::vector<std::size_t> off_;
-  // scratch, kept between builds: sort keys, sorted atoms (x, y, z, h), their flags and indices,
-  // the occupied cells (key, first sorted atom)
+  // scratch of a build, kept between builds but without memory (release_scratch): sort keys,
+  // sorted atoms (x, y, z, h), their flags and indices, the occupied cells (key, first sorted
+  // atom), the lists' offsets
   std::vector<uint64_t> key_, key2_;
   std::vector<int> idx_, idx2_, flag_;
   std::vector<double> pos_, hq_;
   std::vector<uint64_t> ckey_;
   std::vector<int> cstart_, rowfirst_;
+  // after a build: the scratch's pages go back to the system (76 B per atom slot, 7.6 MB at
+  // 100k on 1 rank); every build writes its scratch before it reads it
+  void release_scratch();
 };
 
 }    // namespace PyroSPH

@@ -438,9 +438,8 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
   const int inum = pl.inum;
   const int *ilist = pl.ilist, *numneigh = pl.numneigh;
   int *const *firstneigh = pl.firstneigh;
-  // compatible energy: the pair forces of the pairs within reach, in list order (the skin pairs,
-  // up to a tenth of the entries with the default skin, are not: one byte each says which), for
-  // compatible_kick's pair work
+  // compatible energy: the pair forces of the pairs within reach, in list order (the skin pairs
+  // are not: one bit each says which), for compatible_kick's pair work
   {
     size_t npairs = 0;
     int longest = 0;
@@ -450,7 +449,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     }
     reach.fit(longest);
     if (COMPAT) {
-      fpair_keep.resize(npairs);
+      fpair_keep.assign((npairs + 63) / 64, 0);
       fpair_store.rewind();
     }
   }
@@ -479,6 +478,7 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
     int *rj = reach.j.data();
     double *rdx = reach.dx.data(), *rdy = reach.dy.data(), *rdz = reach.dz.data(),
            *rrsq = reach.rsq.data(), *rhs = reach.hsum.data();
+    uint64_t keep = 0;    // this row's bits of the current word of fpair_keep
     for (int jj = 0; jj < jnum; jj++) {
       const int j = jlist[jj] & NEIGHMASK;
       const double dx = xi - x[j][0], dy = yi - x[j][1], dz = zi - x[j][2];
@@ -492,7 +492,14 @@ PYROTSPH_HOT void PairRotSPHSolid::loop_pairs()
       rrsq[nr] = rsq;
       rhs[nr] = hsum;
       nr += in;
-      if (COMPAT) fpair_keep[ip + jj] = in;
+      if (COMPAT) {
+        const size_t e = ip + jj;
+        keep |= uint64_t(in) << (e & 63);
+        if ((e & 63) == 63 || jj == jnum - 1) {
+          fpair_keep[e >> 6] |= keep;
+          keep = 0;
+        }
+      }
     }
     ip += jnum;
     for (int k = 0; k < nr; k++) {
@@ -694,7 +701,7 @@ __attribute__((always_inline)) inline void PairRotSPHSolid::for_each_force_pair(
     const int i = ilist[ii];
     const int *jlist = firstneigh[i];
     for (int jj = 0; jj < numneigh[i]; jj++, ip++) {
-      if (!fpair_keep[ip]) continue;    // out of reach at the force evaluation: no work
+      if (!kept(ip)) continue;    // out of reach at the force evaluation: no work
       pair(i, jlist[jj] & NEIGHMASK, forces.next());
     }
     done(i);
@@ -851,5 +858,5 @@ double PairRotSPHSolid::memory_usage()
   const int per_atom = 1 + 6 + 9 + ((t & 1) ? 1 : 0) + ((t & 2) ? 6 : 0) + ((t & 4) ? 6 : 0) +
       ((t & 8) ? 1 : 0) + ((t & 32) ? 16 : 0);
   return (double) nmax * per_atom * sizeof(double) + ((t & 32) ? nmax * sizeof(int) : 0) +
-      fpair_store.bytes() + fpair_keep.capacity() + (own_list ? plist.bytes() : 0.0);
+      fpair_store.bytes() + fpair_keep.capacity() * sizeof(uint64_t) + (own_list ? plist.bytes() : 0.0);
 }

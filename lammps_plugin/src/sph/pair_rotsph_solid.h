@@ -15,6 +15,7 @@
 #include "pair.h"
 #include "state.h"
 
+#include <cstdint>
 #include <vector>
 
 namespace LAMMPS_NS {
@@ -123,7 +124,9 @@ class PairRotSPHSolid : public Pair {
       for (auto *a : {&dx, &dy, &dz, &rsq, &hsum}) a->resize(n);
     }
   } reach;
-  std::vector<unsigned char> fpair_keep;    // per list entry: 1 if within reach (its force stored)
+  // one bit per list entry, in list order: 1 if within reach (its force stored)
+  std::vector<uint64_t> fpair_keep;
+  bool kept(size_t e) const { return (fpair_keep[e >> 6] >> (e & 63)) & 1u; }
 
   int comm_mode = 0;
   enum { COMM_STATE = 1, COMM_BALSARA = 2, COMM_VBAR = 3, COMM_KICK = 4 };
