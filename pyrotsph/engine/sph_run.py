@@ -20,6 +20,8 @@ from .sph_setup import gather, gather_many
 STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass", "rmass"),
                 ("h", "radius"), ("rho", "d_rho"), ("e", "d_e"), ("S", "d2_S"), ("D", "d_D"),
                 ("p", "d_p"))
+#: the Weibull flaws' per-atom arrays (fix rotsph/flaws), in checkpoints with the state
+FLAW_ARRAYS = ("nflaws", "eps_min", "eps_max", "h_flaw")
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
 #: a run of an instance that did not set up (pre no) sets up again when the largest h has passed
 #: SETUP_AT of the cap its last set-up gave (fix rotsph/integrate's vector element 11: hgrow x the
@@ -199,19 +201,30 @@ class SPHRun:
         return float(self.comm.allreduce(local, op=MPI.MAX))
 
     def state(self, inertial=True) -> dict:
+        """The state of all atoms (STATE_ARRAYS, ordered by ID) on every rank; the flaws, which
+        the phase does not change, are in :meth:`flaws` (2.8 MB per rank at 100k less at each chunk's end)."""
         names = dict(STATE_ARRAYS)
-        if self.lmp.numpy.extract_atom("i_nflaws") is not None:
-            names.update({k: ("i_" if k == "nflaws" else "d_") + k for k in ("nflaws", "eps_min", "eps_max", "h_flaw")})
         got = gather_many(self.lmp, list(names.values()))
         out = {k: got[n] for k, n in names.items()}
         if inertial and self.scene.target.frame == "corotating":
             out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
         return out
 
+    def flaws(self) -> dict:
+        """The Weibull flaws of all atoms, ordered by ID ({} without fix rotsph/flaws)."""
+        if self.lmp.numpy.extract_atom("i_nflaws") is None:
+            return {}
+        names = {k: ("i_" if k == "nflaws" else "d_") + k for k in FLAW_ARRAYS}
+        got = gather_many(self.lmp, list(names.values()))
+        return {k: got[n] for k, n in names.items()}
+
     def restart_arrays(self) -> dict:
-        """What a continued run needs besides the state: D^(1/3) (exact damage; D = D13^3 is not
-        invertible) and the gravity fix's per-atom cache (the field it holds), where they exist."""
+        """What a continued run needs besides the state: the flaws, D^(1/3) (exact damage; D =
+        D13^3 is not invertible) and the gravity fix's per-atom cache (the field it holds), where
+        they exist."""
         names = {}
+        if self.lmp.numpy.extract_atom("i_nflaws") is not None:
+            names.update({k: ("i_" if k == "nflaws" else "d_") + k for k in FLAW_ARRAYS})
         if self.lmp.numpy.extract_atom("d_D13") is not None:
             names["D13"] = "d_D13"
         if self.gravity_held() is not None:
@@ -357,7 +370,7 @@ def _progress(total, desc, enabled):
 
 
 def _from_state(st: dict, keep_ids=False) -> Particles:
-    flaws = {k: st[k] for k in ("nflaws", "eps_min", "eps_max", "h_flaw")} if "nflaws" in st else None
+    flaws = {k: st[k] for k in FLAW_ARRAYS} if "nflaws" in st else None
     return Particles(x=st["x"], m=st["mass"], h=st["h"], rho=st["rho"], v=st["v"], e=st["e"],
                      S=st["S"], D=st["D"], type=st["type"], ids=st["id"] if keep_ids else None,
                      flaws=flaws if keep_ids else None)

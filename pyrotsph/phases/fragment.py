@@ -406,10 +406,13 @@ def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
     if comm.rank == 0:
         ph.res.add_diagnostics(ph.rows)
         if run.escaped:
-            esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0]}
+            # (the keys all records have: those of a checkpoint of before 2026-12-25 also held flaws)
+            keys = set.intersection(*(set(e) for e in run.escaped))
+            esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0] if k in keys}
             ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
     _checkpoint(ph, st, finished=True)
     escaped_list = run.escaped
+    st = {**st, **run.flaws()}  # the final state with the flaws, as a checkpoint holds it
     run.close()
     if comm.rank == 0:  # after the close: LAMMPS's memory is given back before the frames are read
         trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))

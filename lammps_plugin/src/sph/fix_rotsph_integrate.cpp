@@ -1,6 +1,8 @@
 // pyrotsph: fix rotsph/integrate (see docs/fix_rotsph_integrate.md).
 #include "fix_rotsph_integrate.h"
 
+#include "pages.h"
+
 #include "atom.h"
 #include "comm.h"
 #include "error.h"
@@ -311,6 +313,9 @@ void FixRotSPHIntegrate::post_integrate()
     }
     // a pair inside its support is within h_i + h_j <= 2 max h: one cell or two adjacent ones
     double bound = PyroSPH::relative_displacement_bound(nall, reneigh_rec.data(), 2.0 * all[2]), worst;
+    // the records are written anew at every test: their pages go back in between, so they do
+    // not add to the rest of the step and the Python side between runs (5.6 MB at 100k on 1 rank)
+    PyroSPH::release_pages(reneigh_rec.data(), reneigh_rec.data() + reneigh_rec.size());
     MPI_Allreduce(&bound, &worst, 1, MPI_DOUBLE, MPI_MAX, world);
     if (worst <= 0.9 * neighbor->skin) {
       nspared++;
