@@ -182,9 +182,10 @@ def nbody_budget(initial, final, escaped=None) -> dict:
 
 
 def summary(diag, sph: dict | None = None, handoff=None, nbody=None, *, threshold=WARN_THRESHOLD,
-            warn=None) -> dict:
+            warn=None, handoff_block: dict | None = None) -> dict:
     """The ``conservation`` block of summary.json: the largest energy, momentum and angular
     momentum errors of each phase (fragmentation: live + removed; hand-off; reaccumulation).
+    handoff_block: :func:`handoff_budget`'s result, computed before (then sph is not needed).
 
     diag: the fragmentation diagnostics (dict of arrays, as
     :func:`pyrotsph.engine.sph_output.read_diagnostics` returns them);
@@ -194,7 +195,9 @@ def summary(diag, sph: dict | None = None, handoff=None, nbody=None, *, threshol
     out = {"fragmentation": phase_errors(diag),
            "fragmentation_without_removed": {"energy": phase_errors(diag, removed=False)["energy"]},
            "threshold": threshold}
-    if sph is not None and handoff is not None:
+    if handoff_block is not None:
+        out["handoff"] = handoff_block
+    elif sph is not None and handoff is not None:
         out["handoff"] = handoff_budget(sph, handoff)
     if nbody is not None:
         out["reaccumulation"] = nbody_budget(handoff.spheres, nbody.spheres,

@@ -229,11 +229,18 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
     frag = run_fragmentation(scene, progress=progress, resume=resume)
     t_frag = time.perf_counter() - t0
     sph = _sph_all(frag)
+    # the hand-off's arrays are in sph: the rest of the final state (S, the flaws, the IDs: 9 MB
+    # per rank at 100k) is not held through the N-body phase
+    frag.final_state, frag.escaped = None, None
     R_t = 0.5 * scene.target.diameter
     re = scene.reaccumulation
     ho = handoff(sph, sublimation_energy=re.sublimation_energy, time=scene.numerics.end_time,
                  impact_time=scene.contact_time() if scene.impactor is not None else None)
     spheres = ho.spheres
+    # what the summary needs of the SPH state, now: the state is not held through the N-body phase
+    handoff_block = budgets.handoff_budget(sph, ho)
+    target_particles = int(np.count_nonzero(np.asarray(sph["type"]) == 1))
+    del sph
     t1 = time.perf_counter()
     _log(f"hand-off at t = {scene.numerics.end_time:g} s: {len(spheres)} spheres "
          f"({ho.removed.count} vaporised particles removed, {ho.removed.mass:.4g} kg recorded)")
@@ -267,8 +274,9 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
         handoff={"spheres": len(spheres), "mass": spheres.mass, "momentum": spheres.momentum,
                  "angular_momentum": spheres.angular_momentum()},
         removed=ho.removed, wall_sph=t_frag, stabilization_cached=bool(frag.stabilization.get("cached")),
-        conservation=budgets.summary(read_diagnostics(frag.results_file), sph, ho, res if re.enabled else None, warn=_log),
-        target_particles=int(np.count_nonzero(np.asarray(sph["type"]) == 1)),
+        conservation=budgets.summary(read_diagnostics(frag.results_file), None, ho, res if re.enabled else None,
+                                     warn=_log, handoff_block=handoff_block),
+        target_particles=target_particles,
         history=end_state.history_columns(res.history if re.enabled else []), **nb)
     path = os.path.join(out, end_state.FILENAME)
     if comm.rank == 0:
