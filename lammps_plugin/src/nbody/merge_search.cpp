@@ -132,11 +132,17 @@ bool boxes_meet(const Box &a, const Box &b)
 
 // The boxes of the path x + v t, t in [0, dt], of sphere s (radius r), cut into segments no longer
 // than seg; the grid's bounds grow to hold them.
+// The number of segments of the path of a sphere with velocity v over dt.
+int path_segments(const double *v, double dt, double seg)
+{
+  const double L = std::sqrt(hs::dot(v, v)) * dt;
+  return L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
+}
+
 void path_boxes(const double *x, const double *v, double r, int s, double dt, double seg,
                 std::vector<Box> &box, Grid &grid)
 {
-  const double L = std::sqrt(hs::dot(v, v)) * dt;
-  const int ns = L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
+  const int ns = path_segments(v, dt, seg);
   for (int q = 0; q < ns; q++) {
     const double t0 = dt * q / ns, t1 = dt * (q + 1) / ns;
     Box b;
@@ -159,14 +165,27 @@ void grid_entries(const std::vector<Box> &box, const Grid &grid, std::vector<std
 {
   constexpr long long MAXCELLS = 4096;
   const int nb = (int) box.size();
-  ent.reserve(4 * (size_t) nb);
-  for (int b = 0; b < nb; b++) {
-    long long lo[3], hi[3], nc = 1;
+  auto cells = [&](int b, long long *lo, long long *hi) {
+    long long nc = 1;
     for (int k = 0; k < 3; k++) {
       lo[k] = grid.cell(box[b].lo[k], k);
       hi[k] = grid.cell(box[b].hi[k], k);
       nc *= hi[k] - lo[k] + 1;
     }
+    return nc;
+  };
+  // the entries at their exact count (16 B each, 1-8 a box): grown by doubling, they held up to
+  // twice that, and the old and the new copy while they regrew (the N-body phase's peak at 100k)
+  size_t total = 0;
+  for (int b = 0; b < nb; b++) {
+    long long lo[3], hi[3];
+    const long long nc = cells(b, lo, hi);
+    if (nc <= MAXCELLS) total += (size_t) nc;
+  }
+  ent.reserve(total);
+  for (int b = 0; b < nb; b++) {
+    long long lo[3], hi[3];
+    const long long nc = cells(b, lo, hi);
     if (nc > MAXCELLS) {
       huge.push_back(b);
       continue;
@@ -251,7 +270,9 @@ void FixRotSPHMerge::swept_pairs()
   grid.c = 4.0 * rr[n / 2];
   const double seg = 0.5 * grid.c;
   std::vector<Box> box;
-  box.reserve(n);
+  size_t nboxes = 0;
+  for (int j = 0; j < n; j++) nboxes += (size_t) path_segments(gs[j].v, dt, seg);
+  box.reserve(nboxes);
   for (int j = 0; j < n; j++) path_boxes(gs[j].x, gs[j].v, gs[j].r, j, dt, seg, box, grid);
   search_prims = (int) box.size();
   for (int k = 0; k < 3; k++)    // keys fit in 21 bits
