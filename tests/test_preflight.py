@@ -144,4 +144,4 @@ def test_the_memory_estimate_is_the_measured_peak():
     for p in (1, 2):
         n = latest[p]["particles"]
         est = preflight.memory(n)["per_rank_bytes"][p] - preflight.MEMORY_START_UP_B
-        assert est * p == pytest.approx(per[p] * n, rel=5e-3)  # the ranks' sum (constants rounded to 10 B)
+        assert est * p == pytest.approx(per[p] * n, rel=5e-3)  # the ranks' sum (constants rounded to 5 B)
