@@ -229,15 +229,14 @@ def simulate(scene: Scene, *, progress=True, resume=True) -> end_state.Reaccumul
     frag = run_fragmentation(scene, progress=progress, resume=resume)
     t_frag = time.perf_counter() - t0
     sph = _sph_all(frag)
-    # the hand-off's arrays are in sph: the rest of the final state (S, the flaws, the IDs: 9 MB
-    # per rank at 100k) is not held through the N-body phase
-    frag.final_state, frag.escaped = None, None
+    frag.final_state, frag.escaped = None, None  # (sph holds what the hand-off needs)
     R_t = 0.5 * scene.target.diameter
     re = scene.reaccumulation
     ho = handoff(sph, sublimation_energy=re.sublimation_energy, time=scene.numerics.end_time,
                  impact_time=scene.contact_time() if scene.impactor is not None else None)
     spheres = ho.spheres
-    # what the summary needs of the SPH state, now: the state is not held through the N-body phase
+    # what the summary needs of the SPH state, taken now: the state (20 MB per rank at 100k with S,
+    # the flaws and the IDs) is not held through the N-body phase
     handoff_block = budgets.handoff_budget(sph, ho)
     target_particles = int(np.count_nonzero(np.asarray(sph["type"]) == 1))
     del sph

@@ -130,15 +130,15 @@ bool boxes_meet(const Box &a, const Box &b)
   return true;
 }
 
-// The boxes of the path x + v t, t in [0, dt], of sphere s (radius r), cut into segments no longer
-// than seg; the grid's bounds grow to hold them.
-// The number of segments of the path of a sphere with velocity v over dt.
+// The number of segments no longer than seg of the path of a sphere with velocity v over dt.
 int path_segments(const double *v, double dt, double seg)
 {
   const double L = std::sqrt(hs::dot(v, v)) * dt;
   return L > seg ? (int) std::min(std::ceil(L / seg), 100000.0) : 1;
 }
 
+// The boxes of the path x + v t, t in [0, dt], of sphere s (radius r), cut into segments no longer
+// than seg; the grid's bounds grow to hold them.
 void path_boxes(const double *x, const double *v, double r, int s, double dt, double seg,
                 std::vector<Box> &box, Grid &grid)
 {
