@@ -90,6 +90,20 @@ namespace {
 
   inline int child_of(uint64_t key, int level) { return (int) ((key >> (3 * (KEY_BITS - 1 - level))) & 7); }
 
+  // f(b, e) for each child of the sorted keys [beg, end) at `level`: the runs of one child index
+  template <class F> void for_children(int level, int beg, int end, const std::vector<uint64_t> &keys, F &&f)
+  {
+    int b = beg;
+    while (b < end) {
+      const int c = child_of(keys[b], level);
+      const int e = (int) (std::partition_point(keys.begin() + b, keys.begin() + end,
+                                                [&](uint64_t k) { return child_of(k, level) <= c; }) -
+                           keys.begin());
+      f(b, e);
+      b = e;
+    }
+  }
+
   enum { SOFT_NONE = 0, SOFT_SPLINE = 1, SOFT_SPHERE = 2 };
 
   // Softened pair: g (force over r) and p (potential) per unit G m_j.
@@ -232,17 +246,8 @@ int GravityTree::make_node(int level, int beg, int end, const std::vector<uint64
   nodes_[idx] = nd;
   mom_[idx] = mo;
   make_box(idx);
-  if (!nd.leaf) {
-    int b = beg;
-    while (b < end) {
-      const int c = child_of(keys[b], level);
-      const int e = (int) (std::partition_point(keys.begin() + b, keys.begin() + end,
-                                                [&](uint64_t k) { return child_of(k, level) <= c; }) -
-                           keys.begin());
-      make_node(level + 1, b, e, keys, 0.5 * side);
-      b = e;
-    }
-  }
+  if (!nd.leaf)
+    for_children(level, beg, end, keys, [&](int b, int e) { make_node(level + 1, b, e, keys, 0.5 * side); });
   nodes_[idx].next = (int) nodes_.size();
   return idx;
 }
@@ -255,15 +260,7 @@ size_t GravityTree::count_nodes(int level, int beg, int end, const std::vector<u
     level++;
   size_t count = 1;
   if (end - beg <= leaf_size || level >= KEY_BITS) return count;
-  int b = beg;
-  while (b < end) {
-    const int c = child_of(keys[b], level);
-    const int e = (int) (std::partition_point(keys.begin() + b, keys.begin() + end,
-                                              [&](uint64_t k) { return child_of(k, level) <= c; }) -
-                         keys.begin());
-    count += count_nodes(level + 1, b, e, keys);
-    b = e;
-  }
+  for_children(level, beg, end, keys, [&](int b, int e) { count += count_nodes(level + 1, b, e, keys); });
   return count;
 }
 
