@@ -152,9 +152,8 @@ def _digest(st: dict, escaped) -> str:
     for d in [st] + list(escaped):
         for k in sorted(d):
             a = np.ascontiguousarray(d[k])
-            # the array's own buffer, not a bytes copy (and a concatenated second one): 10 MB at 100k
             h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode())
-            h.update(a.reshape(-1).view(np.uint8) if a.size else b"")
+            h.update(a)  # its own buffer, not a bytes copy (10 MB at 100k)
     return h.hexdigest()
 
 

@@ -202,8 +202,8 @@ class SPHRun:
 
     def state(self, inertial=True) -> dict:
         """The state of all atoms (STATE_ARRAYS, ordered by ID) on every rank. The flaws, which
-        the phase does not change, are not in it (:meth:`flaws`): at 100k they would add 2.8 MB
-        per rank to every chunk's end."""
+        the phase does not change, are not in it (:meth:`restart_arrays` has them): at 100k they
+        would add 2.8 MB per rank to every chunk's end."""
         names = dict(STATE_ARRAYS)
         got = gather_many(self.lmp, list(names.values()))
         out = {k: got[n] for k, n in names.items()}
@@ -211,23 +211,13 @@ class SPHRun:
             out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
         return out
 
-    def _flaw_names(self) -> dict:
-        """{FLAW_ARRAYS name: LAMMPS name} ({} without fix rotsph/flaws)."""
-        if self.lmp.numpy.extract_atom("i_nflaws") is None:
-            return {}
-        return {k: ("i_" if k == "nflaws" else "d_") + k for k in FLAW_ARRAYS}
-
-    def flaws(self) -> dict:
-        """The Weibull flaws of all atoms, ordered by ID ({} without fix rotsph/flaws)."""
-        names = self._flaw_names()
-        got = gather_many(self.lmp, list(names.values())) if names else {}
-        return {k: got[n] for k, n in names.items()}
-
     def restart_arrays(self) -> dict:
         """What a continued run needs besides the state: the flaws, D^(1/3) (exact damage; D =
         D13^3 is not invertible) and the gravity fix's per-atom cache (the field it holds), where
         they exist."""
-        names = self._flaw_names()
+        names = {}
+        if self.lmp.numpy.extract_atom("i_nflaws") is not None:
+            names.update({k: ("i_" if k == "nflaws" else "d_") + k for k in FLAW_ARRAYS})
         if self.lmp.numpy.extract_atom("d_D13") is not None:
             names["D13"] = "d_D13"
         if self.gravity_held() is not None:

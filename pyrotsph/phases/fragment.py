@@ -23,7 +23,7 @@ from ..engine import trajectory
 from ..engine.sph_output import ResultsFile
 from ..particles import ETA_H, Particles, sphere
 from ..scene import Scene
-from ..engine.sph_run import CHUNK_STEPS, SPHRun, _comm, _log, _progress, physics_summary
+from ..engine.sph_run import CHUNK_STEPS, FLAW_ARRAYS, SPHRun, _comm, _log, _progress, physics_summary
 from .stabilize import stabilized_target
 
 #: the fewest steps between two restart points: a chunk (CHUNK_STEPS, or up to a snapshot time)
@@ -215,24 +215,23 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     if start is not None and start.finished:
         return _already_done(scene, start, results, t_wall0)
     tgt, stab_info = stabilized_target(scene, workdir=out, progress=progress, resume=resume)
-    parts = [tgt] + ([impactor_particles(scene, tgt)] if start is None and scene.impactor is not None else [])
-    del tgt  # (only parts holds it, and only until the atoms are made)
     _log(physics_summary(scene, "fragmentation"))
     R = 0.5 * scene.target.diameter
     T = scene.numerics.end_time
     snap_times = np.linspace(0.0, T, scene.output.snapshots + 1)
     if start is None:  # the target and the impactor at t = 0
+        parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
         run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=box_half(scene))
-        del parts  # the atoms hold the target now (14 MB per rank at 100k, held to the end before)
         t0, snap_next = 0.0, 0
         # set-up: forces, derivatives, gravity energy and the first time step, which already
         # lands on the first chunk's end (_chunk), as the set-up of a chunk's own run would
         run.advance(0, until=float(snap_times[1]) if len(snap_times) > 1 else T)
         st = run.state()
     else:
-        del parts
         _log(f"resuming from the checkpoint at t = {start.time:.4g} s (step {start.step})")
         run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
+    # the atoms hold the target now: not held to the end (14 MB per rank at 100k)
+    tgt = parts = None
     res = _open_results(scene, results, start, t0, comm)
     ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
                 fresh=start is None, t0=t0, far=FAR * R, snap_times=snap_times,
@@ -395,8 +394,10 @@ def _write_checkpoint(ph: _Phase, ck: Checkpoint):
                     escaped=ck.escaped, finished=ck.finished, info=ck.info)
 
 
-def _checkpoint(ph: _Phase, st: dict, finished=False):
-    _write_checkpoint(ph, _saved_state(ph, st, finished))
+def _checkpoint(ph: _Phase, st: dict, finished=False) -> Checkpoint:
+    ck = _saved_state(ph, st, finished)
+    _write_checkpoint(ph, ck)
+    return ck
 
 
 def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
@@ -410,9 +411,11 @@ def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
             keys = set.intersection(*(set(e) for e in run.escaped))
             esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0] if k in keys}
             ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
-    _checkpoint(ph, st, finished=True)
+    ck = _checkpoint(ph, st, finished=True)
     escaped_list = run.escaped
-    st = {**st, **run.flaws()}  # the final state with the flaws, as a checkpoint holds it
+    # the final state with the flaws, which the checkpoint gathered (the phase does not change them)
+    st = {**st, **{k: ck.state[k] for k in FLAW_ARRAYS if k in ck.state}}
+    del ck
     run.close()
     if comm.rank == 0:  # after the close: LAMMPS's memory is given back before the frames are read
         trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))

@@ -276,8 +276,7 @@ def _fingerprint(s: Spheres) -> str:
 
     h = hashlib.sha1()
     for a in (s.id, s.m, s.r, s.x, s.v, s.omega):
-        a = np.ascontiguousarray(a)
-        h.update(a.reshape(-1).view(np.uint8) if a.size else b"")  # (its buffer, not a bytes copy)
+        h.update(np.ascontiguousarray(a))  # its own buffer, not a bytes copy
     return h.hexdigest()
 
 
