@@ -30,6 +30,19 @@ class Checkpoint:
         return _from_state(self.state, keep_ids=True)
 
 
+def shared(ck: Checkpoint, root: int = 0) -> Checkpoint:
+    """rank root's checkpoint on every rank (the others' may hold no state, :meth:`SPHRun.state`'s
+    root): the state's arrays broadcast into buffers of their own, the rest pickled."""
+    from .sph_setup import bcast_arrays
+
+    comm = _comm()
+    if comm.size == 1:
+        return ck
+    mine = comm.rank == root
+    rest = comm.bcast(dataclasses.replace(ck, state={}) if mine else None, root=root)
+    return dataclasses.replace(rest, state=bcast_arrays(ck.state if mine else None, root=root))
+
+
 def continue_from(scene, ck: Checkpoint, *, phase: str, workdir: str, box_half: float) -> SPHRun:
     """The SPH run that continues from a saved state (a checkpoint read back, or the running
     phase's own state at a restart point). A resumed run and the running one take this one path

@@ -200,21 +200,26 @@ class SPHRun:
         local = float(np.max(self.lmp.numpy.extract_atom("radius")[:n])) if n else 0.0
         return float(self.comm.allreduce(local, op=MPI.MAX))
 
-    def state(self, inertial=True) -> dict:
-        """The state of all atoms (STATE_ARRAYS, ordered by ID) on every rank. The flaws, which
-        the phase does not change, are not in it (:meth:`restart_arrays` has them): at 100k they
-        would add 2.8 MB per rank to every chunk's end."""
+    def state(self, inertial=True, root: int | None = None) -> dict | None:
+        """The state of all atoms (STATE_ARRAYS, ordered by ID) on every rank, or with `root` on
+        that rank only (None elsewhere). The flaws, which the phase does not change, are not in
+        it (:meth:`restart_arrays` has them): at 100k they would add 2.8 MB per rank to every
+        chunk's end."""
         names = dict(STATE_ARRAYS)
-        got = gather_many(self.lmp, list(names.values()))
+        rotating = inertial and self.scene.target.frame == "corotating"
+        t = self.time if rotating else None
+        got = gather_many(self.lmp, list(names.values()), root=root)
+        if got is None:
+            return None
         out = {k: got[n] for k, n in names.items()}
-        if inertial and self.scene.target.frame == "corotating":
-            out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, self.time)
+        if rotating:
+            out["x"], out["v"] = to_inertial(out["x"], out["v"], self.scene.omega, t)
         return out
 
-    def restart_arrays(self) -> dict:
+    def restart_arrays(self, root: int | None = None) -> dict | None:
         """What a continued run needs besides the state: the flaws, D^(1/3) (exact damage; D =
         D13^3 is not invertible) and the gravity fix's per-atom cache (the field it holds), where
-        they exist."""
+        they exist. With `root`, on that rank only (None elsewhere)."""
         names = {}
         if self.lmp.numpy.extract_atom("i_nflaws") is not None:
             names.update({k: ("i_" if k == "nflaws" else "d_") + k for k in FLAW_ARRAYS})
@@ -222,7 +227,9 @@ class SPHRun:
             names["D13"] = "d_D13"
         if self.gravity_held() is not None:
             names["gacc"] = GRAVITY_CACHE
-        got = gather_many(self.lmp, list(names.values())) if names else {}
+        got = gather_many(self.lmp, list(names.values()), root=root) if names else {}
+        if got is None or (root is not None and self.comm.rank != root):
+            return None
         return {k: got[n] for k, n in names.items()}
 
     def gravity_held(self) -> dict | None:
@@ -242,16 +249,22 @@ class SPHRun:
     def fix_vector(self, fix_id: str, i: int) -> float:
         return float(self.lmp.extract_fix(fix_id, 0, 1, i))
 
-    def diagnostics(self, st: dict, wall: float) -> dict:
+    def diagnostics(self, st: dict | None, wall: float) -> dict | None:
         """One diagnostics row (docs/output.md): the live particles' totals, what the particles
         removed far away carried at removal, and live + removed (budgets.totals). Warns once in
         the log when the total energy has moved by more than budgets.WARN_THRESHOLD of its first
-        value in this run."""
+        value in this run. None where st is None (a rank without the state: :meth:`state`'s
+        root). Every rank calls it: the h clamps' count (fix rotsph/integrate's vector element
+        6) is a sum over the ranks."""
+        t, step, dt = self.time, self.step, float(self.lmp.get_thermo("dt"))
+        clamped = self.fix_vector("integrate", 5)
+        if st is None:
+            return None
         m, v, x = st["mass"], st["v"], st["x"]
         # the fix's energy is that of its last evaluation: less what particles removed since took
         pe = self.fix_scalar("gravity") - self._pe_removed if self.scene.numerics.gravity else 0.0
         D = st["D"]
-        row = {"time": self.time, "step": self.step, "dt": float(self.lmp.get_thermo("dt")),
+        row = {"time": t, "step": step, "dt": dt,
                "kinetic_energy": budgets.kinetic_energy(m, v),
                "internal_energy": float(np.sum(m * st["e"])), "potential_energy": pe,
                "momentum": budgets.momentum(m, v), "angular_momentum": budgets.angular_momentum(m, x, v),
@@ -260,7 +273,7 @@ class SPHRun:
                "natoms": len(m), "wall_time": wall,
                # h values the integrator held at the neighbour reach's cap (h_cap = hgrow max h
                # at the chunk's start) since this LAMMPS instance began: 0 unless h outgrew it
-               "h_clamped": self.fix_vector("integrate", 5)}
+               "h_clamped": clamped}
         row.update(budgets.totals(row, budgets.removed_totals(self.escaped)))
         row["momentum_scale"] = float(np.sum(m * np.linalg.norm(v, axis=1))) + sum(
             float(np.sum(e["mass"] * np.linalg.norm(e["v"], axis=1))) for e in self.escaped)
@@ -276,7 +289,7 @@ class SPHRun:
                  f"numerics.energy = {self.scene.numerics.energy!r}")
         return row
 
-    def remove_far(self, st: dict, radius: float) -> int:
+    def remove_far(self, st: dict | None, radius: float, root: int | None = None) -> int:
         """Record and delete particles farther than radius [m] from the target's centre of mass
         (they are ballistic ejecta; keeping them would blow up the neighbour bins). The record
         keeps their state and, as ``pe`` [J], the potential energy that leaves the live total
@@ -284,29 +297,43 @@ class SPHRun:
         energy is the gravity fix's last one less theirs until the next set-up evaluates the
         field of the particles left (the phases continue in a new instance after every chunk).
         They are also taken out of st, in place and one array at a time: st is then the state a
-        new gather would give (delete_atoms changes nothing else), without two at once."""
-        tgt = st["type"] == 1
-        m = st["mass"]
-        com = (m[tgt, None] * st["x"][tgt]).sum(0) / m[tgt].sum()
-        far = np.linalg.norm(st["x"] - com, axis=1) > radius
-        if not far.any():
+        new gather would give (delete_atoms changes nothing else), without two at once. With
+        `root`, st is on that rank only (None elsewhere, :meth:`state`): it decides, records and
+        takes them out of st, and every rank deletes the atoms of the IDs it sends. Returns how
+        many were removed (on every rank)."""
+        ids, t = None, self.time
+        if st is not None:
+            ids = self._take_far(st, radius, t)
+        if root is not None:
+            ids = self.comm.bcast(ids, root=root)
+        if ids is None or len(ids) == 0:
             return 0
-        rec = {k: st[k][far] for k in st}
-        rec["time"] = np.full(int(far.sum()), self.time)
-        rec["pe"] = (budgets.removal_potential(st["x"][far], m[far], st["x"][~far], m[~far], soft=st["h"][far])
-                     if self.scene.numerics.gravity else np.zeros(int(far.sum())))
-        self.escaped.append(rec)
-        ids = st["id"][far]
         # group by an ID list in chunks (commands stay short), then delete between runs
         for k in range(0, len(ids), 200):
             self.lmp.command("group far id " + " ".join(integer(i) for i in ids[k:k + 200]))
         self.lmp.command("delete_atoms group far compress no")
         self.lmp.command("group far delete")
         self.need_setup = True  # forces and lists of the particles left
+        return len(ids)
+
+    def _take_far(self, st: dict, radius: float, t: float) -> np.ndarray:
+        """remove_far's record of the particles beyond radius [m] at time t [s], taken out of st;
+        their IDs."""
+        tgt = st["type"] == 1
+        m = st["mass"]
+        com = (m[tgt, None] * st["x"][tgt]).sum(0) / m[tgt].sum()
+        far = np.linalg.norm(st["x"] - com, axis=1) > radius
+        if not far.any():
+            return st["id"][:0]
+        rec = {k: st[k][far] for k in st}
+        rec["time"] = np.full(int(far.sum()), t)
+        rec["pe"] = (budgets.removal_potential(st["x"][far], m[far], st["x"][~far], m[~far], soft=st["h"][far])
+                     if self.scene.numerics.gravity else np.zeros(int(far.sum())))
+        self.escaped.append(rec)
         self._pe_removed += float(rec["pe"].sum())
         for k in st:
             st[k] = st[k][~far]
-        return int(far.sum())
+        return rec["id"]
 
     def close(self):
         self.lmp.close()

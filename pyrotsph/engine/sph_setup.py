@@ -80,35 +80,72 @@ def gather(lmp, name: str) -> np.ndarray:
     return gather_many(lmp, [name])[name]
 
 
-def gather_many(lmp, names) -> dict:
+def gather_many(lmp, names, root: int | None = None) -> dict | None:
     """Per-atom quantities {name: values of all atoms, ordered by atom ID} on every rank (names as
     :func:`gather`'s): the IDs and their order once, then each array with one ``Allgatherv``
     into its own buffer (no pickled copies: at 10k on 2 ranks, 15 arrays took 7 ms with a
-    pickled allgather of IDs and values for each)."""
+    pickled allgather of IDs and values for each). With `root`, on that rank only (``Gatherv``;
+    None elsewhere): the other ranks then hold no copy of the whole state (at 100k, 15 MB each)."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
     nlocal = lmp.extract_global("nlocal")
     counts = np.asarray(comm.allgather(int(nlocal)), dtype=np.int64)
     ids = np.ascontiguousarray(lmp.numpy.extract_atom("id")[:nlocal], dtype=np.int64)
-    order = np.argsort(_allgatherv(comm, ids, counts), kind="stable")
+    got = _gatherv(comm, ids, counts, root)
+    order = np.argsort(got, kind="stable") if got is not None else None
+    del got
     out = {}
     for name in names:
         arr = lmp.numpy.extract_atom(name)
         if arr is None:
             raise KeyError(f"no per-atom quantity {name!r}")
-        out[name] = _allgatherv(comm, np.ascontiguousarray(arr[:nlocal]), counts)[order]
-    return out
+        got = _gatherv(comm, np.ascontiguousarray(arr[:nlocal]), counts, root)
+        if got is not None:
+            out[name] = got[order]
+        del got  # (one array's receive buffer at a time)
+    return out if root is None or comm.rank == root else None
 
 
 def _allgatherv(comm, local: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """The ranks' rows of `local` (counts[r] rows on rank r), concatenated in rank order."""
+    return _gatherv(comm, local, counts, None)
+
+
+def _gatherv(comm, local: np.ndarray, counts: np.ndarray, root: int | None) -> np.ndarray | None:
+    """The ranks' rows of `local` (counts[r] rows on rank r), concatenated in rank order, on every
+    rank (root None) or on root only (None elsewhere)."""
     row = int(np.prod(local.shape[1:], dtype=np.int64))
+    if root is not None and comm.rank != root:
+        comm.Gatherv(local.reshape(-1), None, root=root)
+        return None
     out = np.empty((int(counts.sum()),) + local.shape[1:], dtype=local.dtype)
     if comm.size == 1:
         out[...] = local
         return out
     n = [int(c) * row for c in counts]
     displs = [0] + list(np.cumsum(n[:-1], dtype=np.int64).tolist())
-    comm.Allgatherv(local.reshape(-1), [out.reshape(-1), (n, displs)])
+    if root is None:
+        comm.Allgatherv(local.reshape(-1), [out.reshape(-1), (n, displs)])
+    else:
+        comm.Gatherv(local.reshape(-1), [out.reshape(-1), (n, displs)], root=root)
+    return out
+
+
+def bcast_arrays(arrays: dict | None, root: int = 0) -> dict:
+    """rank root's {name: numpy array} on every rank: the names, dtypes and shapes pickled, each
+    array with one ``Bcast`` into a buffer of its own (no pickled copy of the data)."""
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    if comm.size == 1:
+        return arrays
+    mine = comm.rank == root
+    meta = comm.bcast([(k, np.asarray(v).dtype.str, np.shape(v)) for k, v in arrays.items()] if mine else None,
+                      root=root)
+    out = {}
+    for k, dt, shape in meta:
+        buf = np.ascontiguousarray(arrays[k]) if mine else np.empty(shape, dtype=np.dtype(dt))
+        comm.Bcast(buf.reshape(-1), root=root)
+        out[k] = arrays[k] if mine else buf
     return out

@@ -16,7 +16,8 @@ import time
 import numpy as np
 
 from .. import physics
-from ..engine.checkpoint import Checkpoint, continue_from, load_checkpoint, quarantine, run_info, save_checkpoint
+from ..engine.checkpoint import (Checkpoint, continue_from, load_checkpoint, quarantine, run_info, save_checkpoint,
+                                shared)
 from ..frames import to_corotating, to_inertial
 from ..engine.lmp import path_arg
 from ..engine import trajectory
@@ -24,6 +25,7 @@ from ..engine.sph_output import ResultsFile
 from ..particles import ETA_H, Particles, sphere
 from ..scene import Scene
 from ..engine.sph_run import CHUNK_STEPS, FLAW_ARRAYS, SPHRun, _comm, _log, _progress, physics_summary
+from ..engine.sph_setup import bcast_arrays
 from .stabilize import stabilized_target
 
 #: the fewest steps between two restart points: a chunk (CHUNK_STEPS, or up to a snapshot time)
@@ -222,19 +224,22 @@ def run_fragmentation(scene: Scene, *, progress=True, resume=True) -> Fragmentat
     if start is None:  # the target and the impactor at t = 0
         parts = [tgt] + ([impactor_particles(scene, tgt)] if scene.impactor is not None else [])
         run = SPHRun(scene, Particles.concat(parts), phase="fragmentation", workdir=out, box_half=box_half(scene))
+        # the atoms hold the target now: not held through the set-up, where the phase's memory
+        # peaks on 1 rank, nor to the end (14 MB per rank at 100k)
+        tgt = parts = None
         t0, snap_next = 0.0, 0
         # set-up: forces, derivatives, gravity energy and the first time step, which already
         # lands on the first chunk's end (_chunk), as the set-up of a chunk's own run would
         run.advance(0, until=float(snap_times[1]) if len(snap_times) > 1 else T)
-        st = run.state()
+        st = run.state(root=0)
     else:
         _log(f"resuming from the checkpoint at t = {start.time:.4g} s (step {start.step})")
+        tgt = None  # (its stabilisation info is what a resumed run needs of it)
         run, t0, snap_next, st = _continued(scene, start, out), start.time, start.snap_next, None
-    # the atoms hold the target now: not held to the end (14 MB per rank at 100k)
-    tgt = parts = None
     res = _open_results(scene, results, start, t0, comm)
+    fresh, start = start is None, None  # a resumed run's checkpoint is in the atoms too (22 MB per rank at 100k)
     ph = _Phase(scene=scene, comm=comm, run=run, res=res, out=out, ckpt=ckpt, key=key, stab_info=stab_info,
-                fresh=start is None, t0=t0, far=FAR * R, snap_times=snap_times,
+                fresh=fresh, t0=t0, far=FAR * R, snap_times=snap_times,
                 snap_next=snap_next, bar=_progress(T, "fragmentation", progress), t_wall0=t_wall0, t_prev=t0)
     ph.bar.update(min(t0, T))
     ph.t_ckpt = time.perf_counter()
@@ -308,7 +313,7 @@ def _chunk(ph: _Phase) -> bool:
     last one, or the end); ph.st becomes the state at its end. Returns whether the phase is done."""
     run, T = ph.run, ph.T
     if ph.t_prev == ph.t0 and ph.fresh:
-        ph.rows.append(run.diagnostics(ph.st, time.perf_counter() - ph.t_wall0))
+        _diagnostics(ph, ph.st)
         _snapshot(ph, ph.st)
     # the last state is not needed any more: not held beside the next one while it is gathered
     # (at 50k, 9 MB per rank of each peak)
@@ -329,13 +334,15 @@ def _chunk(ph: _Phase) -> bool:
     # decided from the step count since the last restart point, which a resumed run (it starts
     # at one) counts the same way
     ph.restart_due = done or run.step - ph.restart_step >= RESTART_STEPS
-    st = run.state()
+    # the state on rank 0 only (None elsewhere), which writes the results: the other ranks hold
+    # no copy of it (at 100k, 15 MB and the diagnostics' temporaries on each)
+    st = run.state(root=0)
     # removed at once (the next run of this instance sets up again for the particles left)
-    run.remove_far(st, ph.far)  # st: the particles left
-    ph.rows.append(run.diagnostics(st, time.perf_counter() - ph.t_wall0))
+    run.remove_far(st, ph.far, root=0)  # st: the particles left
+    _diagnostics(ph, st)
     _snapshot(ph, st)
     ph.bar.update(min(t, T) - min(ph.t_prev, T))
-    ph.bar.set_postfix(step=run.step, dt=f"{ph.rows[-1]['dt']:.2e}")
+    ph.bar.set_postfix(step=run.step, dt=f"{float(run.lmp.get_thermo('dt')):.2e}")
     ph.t_prev = t
     if ph.comm.rank == 0 and (done or len(ph.rows) >= 50):
         ph.res.add_diagnostics(ph.rows)
@@ -344,7 +351,14 @@ def _chunk(ph: _Phase) -> bool:
     return done
 
 
-def _snapshot(ph: _Phase, st: dict):
+def _diagnostics(ph: _Phase, st: dict | None):
+    """The diagnostics row of st (rank 0, which holds the state and writes the rows)."""
+    row = ph.run.diagnostics(st, time.perf_counter() - ph.t_wall0)
+    if row is not None:
+        ph.rows.append(row)
+
+
+def _snapshot(ph: _Phase, st: dict | None):
     """The snapshots (and dumps) whose times the run has reached."""
     run, T = ph.run, ph.T
     while ph.snap_next < len(ph.snap_times) and run.time >= ph.snap_times[ph.snap_next] - 1e-12 * T:
@@ -371,16 +385,20 @@ def _restart_point(ph: _Phase, st: dict):
         _write_checkpoint(ph, ck)
         ph.t_ckpt = time.perf_counter()
     ph.run.close()
-    ph.run = _continued(ph.scene, ck, ph.out)
+    # every rank creates the atoms from the whole state: sent from rank 0 once the instance
+    # has given its memory back
+    ph.run = _continued(ph.scene, shared(ck), ph.out)
     ph.restart_step = ph.run.step
 
 
 def _saved_state(ph: _Phase, st: dict, finished=False) -> Checkpoint:
     """What a checkpoint holds: the state in the run's own frame (as it restarts), D^(1/3), the
-    time, step, next snapshot, the removed particles and what the run continues with."""
+    time, step, next snapshot, the removed particles and what the run continues with. The state
+    and the removed particles are rank 0's (st is there only; :func:`shared` sends them on)."""
     run = ph.run
-    raw = dict(run.state(inertial=False) if ph.scene.target.frame == "corotating" else st)
-    raw.update(run.restart_arrays())  # D^(1/3), the held gravity field
+    raw = run.state(inertial=False, root=0) if ph.scene.target.frame == "corotating" else st
+    more = run.restart_arrays(root=0)  # D^(1/3), the held gravity field
+    raw = {**raw, **more} if raw is not None else None
     return Checkpoint(state=raw, time=run.time, step=run.step, snap_next=ph.snap_next, escaped=list(run.escaped),
                       finished=finished, info={"stabilization": ph.stab_info, **run_info(run)})
 
@@ -412,13 +430,16 @@ def _finish(ph: _Phase, st: dict, results) -> FragmentationResult:
             esc = {k: np.concatenate([e[k] for e in run.escaped]) for k in run.escaped[0] if k in keys}
             ph.res.add_snapshot(0, esc, run.time, run.step, where="escaped")
     ck = _checkpoint(ph, st, finished=True)
-    escaped_list = run.escaped
     # the final state with the flaws, which the checkpoint gathered (the phase does not change them)
-    st = {**st, **{k: ck.state[k] for k in FLAW_ARRAYS if k in ck.state}}
+    if st is not None:
+        st = {**st, **{k: ck.state[k] for k in FLAW_ARRAYS if k in ck.state}}
     del ck
     run.close()
     if comm.rank == 0:  # after the close: LAMMPS's memory is given back before the frames are read
         trajectory.write(results, os.path.join(ph.out, trajectory.FILENAME))
+    # rank 0's state and removed particles on every rank, which all continue with them
+    st = bcast_arrays(st, root=0)
+    escaped_list = comm.bcast(run.escaped if comm.rank == 0 else None, root=0)
     comm.Barrier()  # rank 0 has finished writing
     return FragmentationResult(results_file=results, final_state=st,
                                escaped=escaped_list, stabilization=ph.stab_info, scene=ph.scene,

@@ -190,9 +190,11 @@ void FixRotSPHGravity::evaluate()
   last_sources = n;
   last_mine = nmine;
   // sources are ordered by (Morton key, atom ID): the same tree on any number of ranks
-  tree.build(n, gathered.data(), GATHER_W);
+  tree.load(n, gathered.data(), GATHER_W);
   const bool held = !cache_name.empty();
-  if (held) std::vector<double>().swap(gathered);    // the tree has its own copy
+  // the tree has its own copy: with a held field the records go before the nodes are made
+  if (held) std::vector<double>().swap(gathered);
+  tree.build_nodes();
   const double t1 = MPI_Wtime(), c1 = platform::cputime();
   walk(nmine);
   const double t2 = MPI_Wtime(), c2 = platform::cputime();

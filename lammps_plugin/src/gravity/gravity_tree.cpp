@@ -143,6 +143,7 @@ void GravityTree::release()
   auto drop = [](auto &v) { std::decay_t<decltype(v)>().swap(v); };
   for (auto *v : {&px_, &py_, &pz_, &pm_, &ph_, &tx_, &ty_, &tz_, &th_, &tax_, &tay_, &taz_, &tpp_}) drop(*v);
   drop(rank_of_);
+  drop(keys_);
   drop(tid_);
   drop(boxes_);
   drop(nodes_);
@@ -153,7 +154,7 @@ void GravityTree::release()
   n_ = 0;
 }
 
-void GravityTree::build(int n, const double *rec, int stride)
+void GravityTree::load(int n, const double *rec, int stride)
 {
   n_ = n;
   nodes_.clear();
@@ -200,10 +201,10 @@ void GravityTree::build(int n, const double *rec, int stride)
   std::sort(items.begin(), items.end(), [](const Item &a, const Item &b) {
     return a.key < b.key || (a.key == b.key && a.tie < b.tie);
   });
-  std::vector<uint64_t> keys(n);
+  keys_.resize(n);
   for (int s = 0; s < n; s++) {
     const int i = items[s].idx;
-    keys[s] = items[s].key;
+    keys_[s] = items[s].key;
     rank_of_[i] = s;
     px_[s] = r(i)[0];
     py_[s] = r(i)[1];
@@ -211,15 +212,21 @@ void GravityTree::build(int n, const double *rec, int stride)
     pm_[s] = r(i)[3];
     ph_[s] = opt_.soft != Softening::None ? r(i)[4] : 0.0;
   }
-  std::vector<Item>().swap(items);    // (not held through the node build)
+  side_ = side;
+}
+
+void GravityTree::build_nodes()
+{
+  boxes_.clear();
+  if (n_ == 0) return;
   // the nodes' arrays at their exact size (256 B a node, about one node per two particles): grown
   // by doubling, they held up to twice that, and the old and the new copy while they regrew
-  const size_t nn = count_nodes(0, 0, n, keys);
+  const size_t nn = count_nodes(0, 0, n_, keys_);
   nodes_.reserve(nn);
   mom_.reserve(nn);
-  boxes_.clear();
   boxes_.reserve(nn);
-  make_node(0, 0, n, keys, side);
+  make_node(0, 0, n_, keys_, side_);
+  std::vector<uint64_t>().swap(keys_);    // the nodes hold the cells now
   stats_.nnodes = (int) nodes_.size();
 }
 

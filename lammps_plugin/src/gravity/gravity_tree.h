@@ -74,7 +74,12 @@ class GravityTree {
   // as a double, that breaks ties in the ordering (e.g. the atom ID), so the same set of
   // particles gives the same tree whatever order it comes in. fix rotsph/gravity gathers its
   // atoms as such records and the tree reads them where they are.
-  void build(int n, const double *rec, int stride);
+  void build(int n, const double *rec, int stride) { load(n, rec, stride); build_nodes(); }
+  // build() in two steps: load() sorts the records and copies what the tree needs (it does not
+  // read rec again), build_nodes() makes the nodes. In between, the caller may free the records:
+  // they and the nodes are then never held together (at 100k, 4.8 MB of the tree's 23 MB peak).
+  void load(int n, const double *rec, int stride);
+  void build_nodes();
 
   // Where source i (input order) sits in the tree's order (for self-exclusion in field()).
   int sorted_index(int i) const { return rank_of_[i]; }
@@ -128,6 +133,8 @@ class GravityTree {
   std::vector<std::vector<int>> lm_, lp_, lx_;
   std::vector<WalkNode> nodes_;
   std::vector<Moments> mom_;
+  std::vector<uint64_t> keys_;    // Morton keys in tree order: from load() to build_nodes()
+  double side_ = 0.0;             // the bounding cube's side [m]
   GravityStats stats_;
   mutable long long cnt_nodes_ = 0, cnt_pairs_ = 0, cnt_split_ = 0;
 
