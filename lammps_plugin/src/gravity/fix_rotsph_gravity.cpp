@@ -279,10 +279,14 @@ void FixRotSPHGravity::walk(int nmine)
   const int first = displs[comm->me] / GATHER_W;
   local_idx.resize(nmine);
   for (int j = 0; j < nmine; j++) local_idx[j] = first + j;
-  acc.resize(3 * (size_t) nmine);
-  pot.resize(nmine);
-  if (direct) tree.direct_at_sources(nmine, local_idx.data(), acc.data(), pot.data());
-  else tree.field_at_sources(nmine, local_idx.data(), acc.data(), pot.data());
+  if (direct) {
+    acc.resize(3 * (size_t) nmine);
+    pot.resize(nmine);
+    tree.direct_at_sources(nmine, local_idx.data(), acc.data(), pot.data());
+  } else {
+    // with a held field the tree goes after this evaluation: its walk's scratch can go first
+    tree.field_at_sources(nmine, local_idx.data(), acc, pot, !cache_name.empty());
+  }
 }
 
 // The accelerations times G; the total potential energy and the interactions per atom (sums

@@ -646,7 +646,8 @@ PYROTSPH_HOT void GravityTree::descend(int tn, int t0, int t1, const std::vector
   cnt_pairs_ += np;
 }
 
-void GravityTree::field_at_sources(int n, const int *idx, double *acc, double *pot)
+void GravityTree::field_at_sources(int n, const int *idx, std::vector<double> &acc, std::vector<double> &pot,
+                                   bool lean)
 {
   std::vector<std::pair<int, int>> order(n);
   for (int k = 0; k < n; k++) order[k] = {rank_of_[idx[k]], k};
@@ -686,6 +687,15 @@ void GravityTree::field_at_sources(int n, const int *idx, double *acc, double *p
     }
 #undef PYROTSPH_EVAL
   }
+  if (lean) {
+    auto drop = [](auto &v) { std::decay_t<decltype(v)>().swap(v); };
+    for (auto *v : {&tx_, &ty_, &tz_, &th_}) drop(*v);
+    drop(lm_);
+    drop(lp_);
+    drop(lx_);
+  }
+  acc.resize(3 * (size_t) n);
+  pot.resize(n);
   for (int t = 0; t < n; t++) {
     const int k = order[t].second;
     acc[3 * k] = tax_[t];

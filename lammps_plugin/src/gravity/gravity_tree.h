@@ -89,8 +89,11 @@ class GravityTree {
   void field(const double xt[3], double ht, int skip, double acc[3], double *pot) const;
 
   // Field at sources themselves: for each of the n input indices idx[k], acc[3k..] = a/G and
-  // pot[k] = phi/G (self excluded). Targets are walked in tree order for cache locality.
-  void field_at_sources(int n, const int *idx, double *acc, double *pot);
+  // pot[k] = phi/G (self excluded); acc and pot are sized here. Targets are walked in tree order
+  // for cache locality. lean: the targets' positions and the walk's lists are freed before acc
+  // and pot are made, so that the two are never held together (at 100k on 1 rank, 3.2 MB of the
+  // evaluation's peak); else they are kept for the next call.
+  void field_at_sources(int n, const int *idx, std::vector<double> &acc, std::vector<double> &pot, bool lean);
 
   // Direct O(N^2) summation with the same softening (reference and small-N path).
   void direct_at_sources(int n, const int *idx, double *acc, double *pot) const;
