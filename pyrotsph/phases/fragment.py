@@ -186,7 +186,7 @@ class _Phase:
     bar: object
     t_wall0: float
     rows: list = dataclasses.field(default_factory=list)  # diagnostics not yet in the results file
-    st: dict | None = None  # the state at the last chunk's end (run.state(); None during a chunk's run)
+    st: dict | None = None  # the state at the last chunk's end (run.state(root=0): rank 0 only; None during a run)
     t_prev: float = 0.0
     t_ckpt: float = 0.0  # wall clock of the last checkpoint
     restart_step: int = 0  # the step of the last restart point (where this LAMMPS instance began)
