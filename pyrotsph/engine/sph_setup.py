@@ -107,11 +107,6 @@ def gather_many(lmp, names, root: int | None = None) -> dict | None:
     return out if root is None or comm.rank == root else None
 
 
-def _allgatherv(comm, local: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """The ranks' rows of `local` (counts[r] rows on rank r), concatenated in rank order."""
-    return _gatherv(comm, local, counts, None)
-
-
 def _gatherv(comm, local: np.ndarray, counts: np.ndarray, root: int | None) -> np.ndarray | None:
     """The ranks' rows of `local` (counts[r] rows on rank r), concatenated in rank order, on every
     rank (root None) or on root only (None elsewhere)."""

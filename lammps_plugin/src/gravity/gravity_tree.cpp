@@ -8,7 +8,6 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
-#include <type_traits>
 
 namespace PyroSPH {
 
@@ -133,14 +132,14 @@ namespace {
     g = ir * ir * ir;
     p = -ir;
   }
+// give a vector's storage back (clear() keeps it)
+template <class V> void drop(V &v) { V().swap(v); }
 }    // namespace
 
 GravityTree::GravityTree(const GravityTreeOptions &opt) : opt_(opt) {}
 
-// Records of `stride` doubles: x y z m h key (see the header).
 void GravityTree::release()
 {
-  auto drop = [](auto &v) { std::decay_t<decltype(v)>().swap(v); };
   for (auto *v : {&px_, &py_, &pz_, &pm_, &ph_, &tx_, &ty_, &tz_, &th_, &tax_, &tay_, &taz_, &tpp_}) drop(*v);
   drop(rank_of_);
   drop(keys_);
@@ -154,6 +153,7 @@ void GravityTree::release()
   n_ = 0;
 }
 
+// Records of `stride` doubles: x y z m h key (see the header).
 void GravityTree::load(int n, const double *rec, int stride)
 {
   n_ = n;
@@ -688,7 +688,6 @@ void GravityTree::field_at_sources(int n, const int *idx, std::vector<double> &a
 #undef PYROTSPH_EVAL
   }
   if (lean) {
-    auto drop = [](auto &v) { std::decay_t<decltype(v)>().swap(v); };
     for (auto *v : {&tx_, &ty_, &tz_, &th_}) drop(*v);
     drop(lm_);
     drop(lp_);

@@ -73,11 +73,10 @@ class GravityTree {
   // [kg], softening length h [m] (ignored for Softening::None), and a key, an integer below 2^53
   // as a double, that breaks ties in the ordering (e.g. the atom ID), so the same set of
   // particles gives the same tree whatever order it comes in. fix rotsph/gravity gathers its
-  // atoms as such records and the tree reads them where they are.
-  void build(int n, const double *rec, int stride) { load(n, rec, stride); build_nodes(); }
-  // build() in two steps: load() sorts the records and copies what the tree needs (it does not
-  // read rec again), build_nodes() makes the nodes. In between, the caller may free the records:
-  // they and the nodes are then never held together (at 100k, 4.8 MB of the tree's 23 MB peak).
+  // atoms as such records. The build takes two steps: load() sorts the records and copies what
+  // the tree needs (it does not read rec again), build_nodes() makes the nodes. In between, the
+  // caller may free the records: they and the nodes are then never held together (at 100k, 4.8
+  // MB of the tree's 23 MB peak).
   void load(int n, const double *rec, int stride);
   void build_nodes();
 
