@@ -299,23 +299,13 @@ void FixRotSPHIntegrate::post_integrate()
   const double cutghost = std::fmin(comm->cutghost[0], std::fmin(comm->cutghost[1], comm->cutghost[2]));
   const bool ghosts_hold = comm->nprocs == 1 || 2.0 * all[0] <= 0.9 * (cutghost - 2.0 * all[2]);
   if (reneigh_relative && !periodic && ghosts_hold && all[2] > 0.0) {
-    const int nall = nlocal + atom->nghost;
-    constexpr int R = PyroSPH::RENEIGH_RECORD;
-    reneigh_rec.resize(static_cast<size_t>(R) * nall);
-    comm->forward_comm(this);    // the ghosts' records
-    for (int i = 0; i < nlocal; i++) {
-      double *r = &reneigh_rec[static_cast<size_t>(R) * i];
-      for (int k = 0; k < 3; k++) {
-        r[k] = x[i][k];
-        r[3 + k] = x[i][k] - X.xhold[i][k];
-      }
-      r[6] = h[i] - X.hhold[i];
-    }
+    const int nghost = atom->nghost;
+    // the ghosts' records from their owners (none on one rank); local atoms are read in place
+    reneigh_rec.resize(static_cast<size_t>(PyroSPH::RENEIGH_RECORD) * nghost);
+    comm->forward_comm(this);
     // a pair inside its support is within h_i + h_j <= 2 max h: one cell or two adjacent ones
-    double bound = PyroSPH::relative_displacement_bound(nall, reneigh_rec.data(), 2.0 * all[2]), worst;
-    // the records are written anew at every test: their pages go back in between, so they do
-    // not add to the rest of the step and the Python side between runs (5.6 MB at 100k on 1 rank)
-    PyroSPH::release_pages(reneigh_rec.data(), reneigh_rec.data() + reneigh_rec.size());
+    const PyroSPH::DisplacementSource src{nlocal, x, X.xhold, h, X.hhold, nghost, reneigh_rec.data()};
+    double bound = PyroSPH::relative_displacement_bound(src, 2.0 * all[2]), worst;
     MPI_Allreduce(&bound, &worst, 1, MPI_DOUBLE, MPI_MAX, world);
     if (worst <= 0.9 * neighbor->skin) {
       nspared++;
@@ -345,8 +335,9 @@ void FixRotSPHIntegrate::unpack_forward_comm(int n, int first, double *buf)
 {
   constexpr int R = PyroSPH::RENEIGH_RECORD;
   int m = 0;
+  const int nlocal = atom->nlocal;    // ghosts only: their records from index 0
   for (int j = first; j < first + n; j++)
-    for (int c = 0; c < R; c++) reneigh_rec[static_cast<size_t>(R) * j + c] = buf[m++];
+    for (int c = 0; c < R; c++) reneigh_rec[static_cast<size_t>(R) * (j - nlocal) + c] = buf[m++];
 }
 
 void FixRotSPHIntegrate::final_integrate()
@@ -515,6 +506,9 @@ void FixRotSPHIntegrate::switch_dt(double dt)
 
 void FixRotSPHIntegrate::post_run()
 {
+  // the ghosts' records are written anew at every test; between runs (the Python side) their
+  // pages go back. Not at every test: re-faulting them cost 0.06-0.08 s of the 10k phase per rank
+  PyroSPH::release_pages(reneigh_rec.data(), reneigh_rec.data() + reneigh_rec.size());
   if (stopped) timer->reset_timeout();
   stopped = false;
 }

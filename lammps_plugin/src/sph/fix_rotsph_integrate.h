@@ -57,7 +57,7 @@ class FixRotSPHIntegrate : public Fix {
   // which the largest displacement would have rebuilt the list and the relative bound did not.
   bool reneigh_relative = true;
   bigint nspared = 0;
-  std::vector<double> reneigh_rec;    // x, d, dh of local + ghost atoms (reneighbor.h)
+  std::vector<double> reneigh_rec;    // x, d, dh of the ghost atoms, from their owners (reneighbor.h)
   double deriv_tag = 0, deriv_q = 0;    // atom and quantity that limited the derivative dt
   double tstop = -1.0;    // fix_modify ID tstop T: land on T exactly and end the run there
   bool stopped = false;

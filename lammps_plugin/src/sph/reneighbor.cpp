@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <unordered_map>
 #include <vector>
 
 namespace PyroSPH {
@@ -27,29 +26,102 @@ struct Cell {
   double lo[3], hi[3];    // box of the displacement vectors [m]
   double dh;              // largest growth of h [m], at least 0 (as the bound of every pair)
 };
+
+// Cell key -> index, open addressing in a power-of-two table kept at most half full: one probe
+// of a flat array where a node-based map allocated a node per cell (the test ran every step)
+class CellIndex {
+ public:
+  explicit CellIndex(size_t expected) { rehash(std::max<size_t>(64, 2 * expected)); }
+  // the index of key, or -1
+  int find(uint64_t k) const
+  {
+    for (size_t s = slot(k);; s = (s + 1) & mask) {
+      if (idx[s] < 0) return -1;
+      if (keys[s] == k) return idx[s];
+    }
+  }
+  // the index of key, inserting `next` if it is new (then inserted = true)
+  int insert(uint64_t k, int next, bool &inserted)
+  {
+    if (2 * (count + 1) > keys.size()) rehash(2 * keys.size());
+    size_t s = slot(k);
+    for (; idx[s] >= 0; s = (s + 1) & mask)
+      if (keys[s] == k) {
+        inserted = false;
+        return idx[s];
+      }
+    keys[s] = k;
+    idx[s] = next;
+    count++;
+    inserted = true;
+    return next;
+  }
+
+ private:
+  std::vector<uint64_t> keys;
+  std::vector<int> idx;
+  size_t mask = 0, count = 0;
+  int shift = 0;
+  size_t slot(uint64_t k) const { return static_cast<size_t>((k * 0x9E3779B97F4A7C15ull) >> shift); }
+  void rehash(size_t cap)
+  {
+    size_t c = 64;
+    while (c < cap) c *= 2;
+    std::vector<uint64_t> ok(std::move(keys));
+    std::vector<int> oi(std::move(idx));
+    keys.assign(c, 0);
+    idx.assign(c, -1);
+    mask = c - 1;
+    shift = 64 - __builtin_ctzll(c);
+    count = 0;
+    for (size_t s = 0; s < oi.size(); s++)
+      if (oi[s] >= 0) {
+        size_t t = slot(ok[s]);
+        while (idx[t] >= 0) t = (t + 1) & mask;
+        keys[t] = ok[s];
+        idx[t] = oi[s];
+        count++;
+      }
+  }
+};
 }    // namespace
 
-double relative_displacement_bound(int n, const double *rec, double L)
+double relative_displacement_bound(const DisplacementSource &src, double L)
 {
+  const int n = src.nlocal + src.nghost;
   if (n <= 0) return 0.0;
   const double inv = 1.0 / L;
-  std::unordered_map<uint64_t, int> index;
-  index.reserve(static_cast<size_t>(n) / 4 + 16);
+  CellIndex index(static_cast<size_t>(n) / 4 + 16);
   std::vector<Cell> cells;
-  for (int i = 0; i < n; i++) {
-    const double *r = rec + static_cast<size_t>(RENEIGH_RECORD) * i;
-    const int64_t ix = coord(r[0], inv), iy = coord(r[1], inv), iz = coord(r[2], inv);
-    auto it = index.emplace(key(ix, iy, iz), static_cast<int>(cells.size()));
-    if (it.second) {
-      cells.push_back({ix, iy, iz, {r[3], r[4], r[5]}, {r[3], r[4], r[5]}, std::fmax(r[6], 0.0)});
-      continue;
+  uint64_t last = ~uint64_t(0);
+  int at = -1;    // the cell of the previous particle: neighbours in memory share cells
+  auto add = [&](const double *x, const double *d, double dh) {
+    const int64_t ix = coord(x[0], inv), iy = coord(x[1], inv), iz = coord(x[2], inv);
+    const uint64_t k = key(ix, iy, iz);
+    if (k != last) {
+      bool fresh;
+      at = index.insert(k, static_cast<int>(cells.size()), fresh);
+      last = k;
+      if (fresh) {
+        cells.push_back({ix, iy, iz, {d[0], d[1], d[2]}, {d[0], d[1], d[2]}, std::fmax(dh, 0.0)});
+        return;
+      }
     }
-    Cell &c = cells[it.first->second];
-    for (int k = 0; k < 3; k++) {
-      c.lo[k] = std::fmin(c.lo[k], r[3 + k]);
-      c.hi[k] = std::fmax(c.hi[k], r[3 + k]);
+    Cell &c = cells[at];
+    for (int q = 0; q < 3; q++) {
+      c.lo[q] = std::fmin(c.lo[q], d[q]);
+      c.hi[q] = std::fmax(c.hi[q], d[q]);
     }
-    c.dh = std::fmax(c.dh, r[6]);
+    c.dh = std::fmax(c.dh, dh);
+  };
+  for (int i = 0; i < src.nlocal; i++) {
+    const double *x = src.x[i], *xh = src.xhold[i];
+    const double d[3] = {x[0] - xh[0], x[1] - xh[1], x[2] - xh[2]};
+    add(x, d, src.h[i] - src.hhold[i]);
+  }
+  for (int g = 0; g < src.nghost; g++) {
+    const double *r = src.ghost_records + static_cast<size_t>(RENEIGH_RECORD) * g;
+    add(r, r + 3, r[6]);
   }
   // the bound of a pair of cells is symmetric in the two: each pair once (a cell with itself
   // and with the 13 neighbours after it in (x, y, z) order)
@@ -58,9 +130,9 @@ double relative_displacement_bound(int n, const double *rec, double L)
     for (int dx = 0; dx <= 1; dx++)
       for (int dy = (dx ? -1 : 0); dy <= 1; dy++)
         for (int dz = (dx || dy ? -1 : 0); dz <= 1; dz++) {
-          const auto it = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
-          if (it == index.end()) continue;
-          const Cell &b = cells[it->second];
+          const int j = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
+          if (j < 0) continue;
+          const Cell &b = cells[j];
           double d2 = 0.0;
           for (int k = 0; k < 3; k++) {
             const double span = std::fmax(a.hi[k], b.hi[k]) - std::fmin(a.lo[k], b.lo[k]);

@@ -14,13 +14,24 @@
 
 namespace PyroSPH {
 
-//! Values per particle in the records given to relative_displacement_bound: x (3) [m], the
-//! displacement since the build (3) [m], the growth of h since the build [m].
+//! Values per ghost in the records its owner sends: x (3) [m], the displacement since the
+//! build (3) [m], the growth of h since the build [m].
 constexpr int RENEIGH_RECORD = 7;
 
+//! The particles a bound is taken over: the local atoms from their positions x, their positions
+//! xhold and h hhold at the build [m] and their h [m] (read in place, no copy); the ghosts from
+//! the records their owners sent (nghost x RENEIGH_RECORD doubles).
+struct DisplacementSource {
+  int nlocal;
+  const double *const *x, *const *xhold;
+  const double *h, *hhold;
+  int nghost;
+  const double *ghost_records;
+};
+
 //! The largest bound on |d_i - d_j| + dh_i + dh_j [m] over the pairs of particles that lie in
-//! one cell or in two adjacent cells of edge L [m]; n records of RENEIGH_RECORD doubles.
-double relative_displacement_bound(int n, const double *records, double L);
+//! one cell or in two adjacent cells of edge L [m].
+double relative_displacement_bound(const DisplacementSource &src, double L);
 
 }    // namespace PyroSPH
 #endif
