@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <unordered_map>
 #include <vector>
 
 namespace PyroSPH {
@@ -26,64 +27,6 @@ struct Cell {
   double lo[3], hi[3];    // box of the displacement vectors [m]
   double dh;              // largest growth of h [m], at least 0 (as the bound of every pair)
 };
-
-// Cell key -> index, open addressing in a power-of-two table kept at most half full: one probe
-// of a flat array where a node-based map allocated a node per cell (the test ran every step)
-class CellIndex {
- public:
-  explicit CellIndex(size_t expected) { rehash(std::max<size_t>(64, 2 * expected)); }
-  // the index of key, or -1
-  int find(uint64_t k) const
-  {
-    for (size_t s = slot(k);; s = (s + 1) & mask) {
-      if (idx[s] < 0) return -1;
-      if (keys[s] == k) return idx[s];
-    }
-  }
-  // the index of key, inserting `next` if it is new (then inserted = true)
-  int insert(uint64_t k, int next, bool &inserted)
-  {
-    if (2 * (count + 1) > keys.size()) rehash(2 * keys.size());
-    size_t s = slot(k);
-    for (; idx[s] >= 0; s = (s + 1) & mask)
-      if (keys[s] == k) {
-        inserted = false;
-        return idx[s];
-      }
-    keys[s] = k;
-    idx[s] = next;
-    count++;
-    inserted = true;
-    return next;
-  }
-
- private:
-  std::vector<uint64_t> keys;
-  std::vector<int> idx;
-  size_t mask = 0, count = 0;
-  int shift = 0;
-  size_t slot(uint64_t k) const { return static_cast<size_t>((k * 0x9E3779B97F4A7C15ull) >> shift); }
-  void rehash(size_t cap)
-  {
-    size_t c = 64;
-    while (c < cap) c *= 2;
-    std::vector<uint64_t> ok(std::move(keys));
-    std::vector<int> oi(std::move(idx));
-    keys.assign(c, 0);
-    idx.assign(c, -1);
-    mask = c - 1;
-    shift = 64 - __builtin_ctzll(c);
-    count = 0;
-    for (size_t s = 0; s < oi.size(); s++)
-      if (oi[s] >= 0) {
-        size_t t = slot(ok[s]);
-        while (idx[t] >= 0) t = (t + 1) & mask;
-        keys[t] = ok[s];
-        idx[t] = oi[s];
-        count++;
-      }
-  }
-};
 }    // namespace
 
 double relative_displacement_bound(const DisplacementSource &src, double L)
@@ -91,7 +34,8 @@ double relative_displacement_bound(const DisplacementSource &src, double L)
   const int n = src.nlocal + src.nghost;
   if (n <= 0) return 0.0;
   const double inv = 1.0 / L;
-  CellIndex index(static_cast<size_t>(n) / 4 + 16);
+  std::unordered_map<uint64_t, int> index;
+  index.reserve(static_cast<size_t>(n) / 4 + 16);
   std::vector<Cell> cells;
   uint64_t last = ~uint64_t(0);
   int at = -1;    // the cell of the previous particle: neighbours in memory share cells
@@ -99,10 +43,10 @@ double relative_displacement_bound(const DisplacementSource &src, double L)
     const int64_t ix = coord(x[0], inv), iy = coord(x[1], inv), iz = coord(x[2], inv);
     const uint64_t k = key(ix, iy, iz);
     if (k != last) {
-      bool fresh;
-      at = index.insert(k, static_cast<int>(cells.size()), fresh);
+      const auto it = index.emplace(k, static_cast<int>(cells.size()));
+      at = it.first->second;
       last = k;
-      if (fresh) {
+      if (it.second) {
         cells.push_back({ix, iy, iz, {d[0], d[1], d[2]}, {d[0], d[1], d[2]}, std::fmax(dh, 0.0)});
         return;
       }
@@ -130,9 +74,9 @@ double relative_displacement_bound(const DisplacementSource &src, double L)
     for (int dx = 0; dx <= 1; dx++)
       for (int dy = (dx ? -1 : 0); dy <= 1; dy++)
         for (int dz = (dx || dy ? -1 : 0); dz <= 1; dz++) {
-          const int j = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
-          if (j < 0) continue;
-          const Cell &b = cells[j];
+          const auto it = index.find(key(a.ix + dx, a.iy + dy, a.iz + dz));
+          if (it == index.end()) continue;
+          const Cell &b = cells[it->second];
           double d2 = 0.0;
           for (int k = 0; k < 3; k++) {
             const double span = std::fmax(a.hi[k], b.hi[k]) - std::fmin(a.lo[k], b.lo[k]);
