@@ -105,6 +105,26 @@ def test_relative_trigger_on_two_ranks(tmp_path):
 
 
 @pytest.mark.mpi
+def test_relative_trigger_on_a_grid_of_four_ranks(tmp_path):
+    """The same collision on 4 ranks, a 2 x 2 grid: there a later swap passes on ghosts of an
+    earlier one (the corners), which must carry the record their owner sent, as integrator
+    state is not carried to ghosts. Measured before that (their displacement read from the ghost
+    slots): 26 rebuilds and 0 spared, against 12 and 166 on 1 and 2 ranks; after, 12 and 166 on
+    4 ranks too. 4 ranks on fewer cores: a state check of 300 small steps (1.2 s), never timed."""
+    data = tmp_path / "blocks.data"
+    write_data(data, blocks(300.0), [-30] * 3, [40] * 3)
+    script = os.path.join(HERE, "reneighbor_ranks.py")
+    res = {}
+    for np_ in (1, 4):
+        out = tmp_path / f"relative{np_}.npz"
+        mpirun(script, data, out, 300, "relative", np_=np_)
+        res[np_] = dict(np.load(out))
+    print({k: (float(v["forced"]), float(v["spared"])) for k, v in res.items()})
+    assert res[4]["forced"] == res[1]["forced"] and res[4]["spared"] == res[1]["spared"]
+    assert_same_state(res[1], res[4], 1e-6)
+
+
+@pytest.mark.mpi
 def test_two_bodies_on_two_ranks_meet(tmp_path):
     """Two blocks, each on its own rank and farther apart than the ghost cutoff, fly at each other,
     each as a whole: neither rank sees the other block's atoms, so no cell bound sees their

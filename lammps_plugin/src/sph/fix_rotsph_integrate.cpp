@@ -316,14 +316,23 @@ void FixRotSPHIntegrate::post_integrate()
   nforced++;
 }
 
-// the record of a local atom for its ghosts: x, displacement and h growth since the build
+// the record of a local atom for its ghosts: x, displacement and h growth since the build. On a
+// 2-d or 3-d grid of ranks a later swap passes on ghosts of an earlier one (the corners): they
+// send the record their owner sent, since xhold and hhold are not carried to ghosts
 int FixRotSPHIntegrate::pack_forward_comm(int n, int *list, double *buf, int, int *)
 {
   Extra X = extra(atom);
   double **x = atom->x;
+  const int nlocal = atom->nlocal;
+  constexpr int R = PyroSPH::RENEIGH_RECORD;
   int m = 0;
   for (int k = 0; k < n; k++) {
     const int j = list[k];
+    if (j >= nlocal) {
+      const double *r = &reneigh_rec[static_cast<size_t>(R) * (j - nlocal)];
+      for (int c = 0; c < R; c++) buf[m++] = r[c];
+      continue;
+    }
     for (int c = 0; c < 3; c++) buf[m++] = x[j][c];
     for (int c = 0; c < 3; c++) buf[m++] = x[j][c] - X.xhold[j][c];
     buf[m++] = atom->radius[j] - X.hhold[j];
