@@ -390,12 +390,16 @@ int FixRotSPHMerge::pack_forward_comm(int n, int *list_, double *buf, int, int *
   int m = 0;
   if (commflag == CF_STATE) {
     double **v = atom->v, **omega = atom->omega, **f = atom->f, **torque = atom->torque;
+    const int nlocal = atom->nlocal;
     for (int a = 0; a < n; a++) {
       const int i = list_[a];
+      // a ghost passed on by a later swap (the corners of a 2-d or 3-d grid of ranks) sends the
+      // force and torque its owner sent (ft), not its own slots of f and torque
+      const double *fi = i < nlocal ? f[i] : ft[i], *ti = i < nlocal ? torque[i] : ft[i] + 3;
       for (int k = 0; k < 3; k++) buf[m++] = v[i][k];
       for (int k = 0; k < 3; k++) buf[m++] = omega[i][k];
-      for (int k = 0; k < 3; k++) buf[m++] = f[i][k];
-      for (int k = 0; k < 3; k++) buf[m++] = torque[i][k];
+      for (int k = 0; k < 3; k++) buf[m++] = fi[k];
+      for (int k = 0; k < 3; k++) buf[m++] = ti[k];
       buf[m++] = atom->rmass[i];
       buf[m++] = atom->radius[i];
       buf[m++] = (double) atom->mask[i];
