@@ -84,16 +84,22 @@ def test_a_collision_gives_the_same_state_with_fewer_builds():
 
 
 @pytest.mark.mpi
-def test_relative_trigger_on_two_ranks(tmp_path):
+def test_relative_trigger_on_two_and_four_ranks(tmp_path):
     """The collision across the cut between 2 ranks (the ghosts' displacements come from their
     owners): relative and absolute agree on 2 ranks as on 1, and 2 ranks agree with 1 to the
-    round-off of a different summation order (as tests/sph/test_mpi.py)."""
+    round-off of a different summation order (as tests/sph/test_mpi.py).
+
+    Then 4 ranks, a 2 x 2 grid: there a later swap passes on ghosts of an earlier one (the
+    corners), which must carry the record their owner sent, as integrator state is not carried
+    to ghosts. Measured before that (their displacement read from the ghost slots): 26 rebuilds
+    and 0 spared, against 12 and 166 on 1 and 2 ranks; after, 12 and 166 on 4 ranks too. 4 ranks
+    on fewer cores: a state check of 300 small steps (1.2 s), never timed."""
     data = tmp_path / "blocks.data"
     write_data(data, blocks(300.0), [-30] * 3, [40] * 3)
     script = os.path.join(HERE, "reneighbor_ranks.py")
     res = {}
-    for np_ in (1, 2):
-        for mode in ("relative", "absolute"):
+    for np_, modes in ((1, ("relative", "absolute")), (2, ("relative", "absolute")), (4, ("relative",))):
+        for mode in modes:
             out = tmp_path / f"{mode}{np_}.npz"
             mpirun(script, data, out, 300, mode, np_=np_)
             res[mode, np_] = dict(np.load(out))
@@ -102,26 +108,9 @@ def test_relative_trigger_on_two_ranks(tmp_path):
         assert res["relative", np_]["forced"] < res["absolute", np_]["forced"]
         assert_same_state(res["absolute", np_], res["relative", np_], 1e-12)
     assert_same_state(res["relative", 1], res["relative", 2], 1e-6)
-
-
-@pytest.mark.mpi
-def test_relative_trigger_on_a_grid_of_four_ranks(tmp_path):
-    """The same collision on 4 ranks, a 2 x 2 grid: there a later swap passes on ghosts of an
-    earlier one (the corners), which must carry the record their owner sent, as integrator
-    state is not carried to ghosts. Measured before that (their displacement read from the ghost
-    slots): 26 rebuilds and 0 spared, against 12 and 166 on 1 and 2 ranks; after, 12 and 166 on
-    4 ranks too. 4 ranks on fewer cores: a state check of 300 small steps (1.2 s), never timed."""
-    data = tmp_path / "blocks.data"
-    write_data(data, blocks(300.0), [-30] * 3, [40] * 3)
-    script = os.path.join(HERE, "reneighbor_ranks.py")
-    res = {}
-    for np_ in (1, 4):
-        out = tmp_path / f"relative{np_}.npz"
-        mpirun(script, data, out, 300, "relative", np_=np_)
-        res[np_] = dict(np.load(out))
-    print({k: (float(v["forced"]), float(v["spared"])) for k, v in res.items()})
-    assert res[4]["forced"] == res[1]["forced"] and res[4]["spared"] == res[1]["spared"]
-    assert_same_state(res[1], res[4], 1e-6)
+    r1, r4 = res["relative", 1], res["relative", 4]
+    assert r4["forced"] == r1["forced"] and r4["spared"] == r1["spared"]
+    assert_same_state(r1, r4, 1e-6)
 
 
 @pytest.mark.mpi
