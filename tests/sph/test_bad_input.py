@@ -21,6 +21,7 @@ def base(lmp, tmp_path, pair=None, materials=None, integrate=None):
     ("pair_style rotsph/solid av -1 2", ["av alpha and beta"]),
     ("pair_style rotsph/solid energy exact", ["unknown energy scheme", "exact"]),
     ("pair_style rotsph/solid hgrow 0.5", ["hgrow"]),
+    ("pair_style rotsph/solid hgrow 1.5e16", ["hgrow"]),    # tests/test_fuzz.py: a reach that overflowed LAMMPS's buffers
     ("pair_style rotsph/solid balsara yes av off", ["balsara"]),
     ("pair_style rotsph/solid strength maybe", ["maybe"]),
     ("pair_style rotsph/solid shear_pairs intact", ["unknown shear_pairs", "intact", "body, all"]),

@@ -121,7 +121,10 @@ bool PairRotSPHSolid::numerics_keyword(int narg, char **arg, int &i)
   const std::string k = arg[i];
   if (k == "hgrow") {
     hgrow = num(lmp, narg, arg, i, "hgrow");
-    if (hgrow < 1.0) error->all(FLERR, "pair_style rotsph/solid: hgrow must be >= 1, got {}", hgrow);
+    // the ghost reach is 2 hgrow max(h) + skin: past tenfold growth between set-ups it serves no
+    // run, and a huge factor overflows LAMMPS's communication buffers (found by tests/test_fuzz.py)
+    if (hgrow < 1.0 || hgrow > 10.0)
+      error->all(FLERR, "pair_style rotsph/solid: hgrow must be in [1, 10], got {}", hgrow);
   } else if (k == "list") {
     own_list = choice(lmp, narg, arg, i, "list", "list", "own", "lammps");
   } else if (k == "pinv_tol") {
