@@ -91,9 +91,9 @@ def test_spin_fraction_and_commands():
                                       "courant_divergence": 0.005, "evolve_h": False, "hooke_rotation": False}})
     assert commands.pair_style(o, fracture=True).endswith(
         "shear_pairs all damage_h current correction_fallback identity evolve_h no hooke_rotation no")
-    assert commands.integrate(o, target_only_group=True).endswith("divergence 0.005 accel 0.25")
+    assert commands.integrate(o, target_only_group=True).endswith("divergence 0.005 accel 0.25 hstop 0.95")
     off = scene_from_dict({"numerics": {"accel": 0.0}})
-    assert commands.integrate(off, target_only_group=True).endswith("accel off")
+    assert commands.integrate(off, target_only_group=True).endswith("accel off hstop 0.95")
     fr = commands.frame(s)[0]
     assert fr.startswith("fix frame all rotsph/frame omega 0.0 0.0 ")
     # stabilisation in the co-rotating frame damps toward rest

@@ -18,7 +18,11 @@ BALANCE = "balance 1.02 shift xyz 20 1.01"
 # `neighbor multi` collections (the same pairs in another order: kept to compare against)
 PAIR_LIST = "own"
 # pair_style rotsph/solid hgrow: its neighbour list serves h up to HGROW * max(h at run start)
-HGROW = 2.0
+# (hcap); the ghost cutoff is 2 hcap + skin. fix rotsph/integrate hstop: a run ends after the
+# step at which the largest h passed HSTOP hcap, and the next one sets up anew (SPHRun.advance),
+# so h never meets the cap and the ghosts reach little beyond the pairs
+HGROW = 1.15
+HSTOP = 0.95
 
 
 def _preamble(boundary: str, impact: bool, flaws: bool) -> list[str]:
@@ -140,6 +144,7 @@ def integrate(scene: Scene, *, target_only_group: bool) -> str:
     if n.courant_divergence > 0:
         w += ["divergence", num(n.courant_divergence, "numerics.courant_divergence")]
     w += ["accel", num(n.accel, "numerics.accel")] if n.accel > 0 else ["accel", "off"]
+    w += ["hstop", num(HSTOP, "hstop")]
     return " ".join(w)
 
 
@@ -157,6 +162,13 @@ def gravity(scene: Scene, *, soften: str = "sph", held: dict | None = None) -> l
             w += ["held", num(held["time"], "held time"), integer(held["count"], "held count"),
                   num(held["energy"], "held energy")]
     return [" ".join(w)]
+
+
+def gravity_keep(scene: Scene) -> list[str]:
+    """Before a set-up of an instance that has run and whose atoms nothing changed but its own
+    steps and deletions: its held field stays (re-evaluated if due or if atoms were deleted)."""
+    n = scene.numerics
+    return ["fix_modify gravity keep"] if n.gravity and n.gravity_reuse > 0 else []
 
 
 def frame(scene: Scene) -> list[str]:

@@ -23,12 +23,11 @@ STATE_ARRAYS = (("id", "id"), ("type", "type"), ("x", "x"), ("v", "v"), ("mass",
 #: the Weibull flaws' per-atom arrays (fix rotsph/flaws), in checkpoints with the state
 FLAW_ARRAYS = ("nflaws", "eps_min", "eps_max", "h_flaw")
 CHUNK_STEPS = 50  # each `run` chunk re-does the force set-up: keep chunks long
-#: a run of an instance that did not set up (pre no) sets up again when the largest h has passed
-#: SETUP_AT of the cap its last set-up gave (fix rotsph/integrate's vector element 11: hgrow x the
-#: largest h then; the integrator holds h at it, the neighbour and ghost reach are set for it). A new instance at
-#: every chunk, as the phases had it, left the largest h at 1/HGROW = 0.5 of the cap at each
-#: chunk's start; 0.6 leaves room for a growth of 1.67x within a chunk
-SETUP_AT = 0.6
+#: a run sets up again when the largest h has passed SETUP_AT of the cap its last set-up gave
+#: (fix rotsph/integrate's vector element 11: hgrow x the largest h then; the integrator holds h
+#: at it, the neighbour and ghost reach are set for it). The integrator ends a run at the step
+#: where that happens (hstop), and :meth:`SPHRun.advance` goes on after a set-up
+SETUP_AT = commands.HSTOP
 #: the gravity fix's per-atom cache of the field it holds (fix rotsph/gravity with `reuse`)
 GRAVITY_CACHE = "d2_rotsph_gacc_gravity"
 #: the neighbour skin over the largest h: 0.2 took 5.8-6.2 s against 0.3's 6.2-7.0 s for the 10k
@@ -123,6 +122,7 @@ class SPHRun:
             self.lmp.command(c)
         self._set_atoms(p, restore or {})  # arrays the pair style and fixes create (d_D13)
         self.need_setup = True
+        self._ran = False  # whether this instance has run (its gravity fix then holds a field)
         self._pe_removed = 0.0  # [J] of the particles removed since the gravity fix's last set-up
         self.escaped: list[dict] = []
         self._e0, self._warned = None, False  # first total energy of this run; warned once
@@ -172,6 +172,17 @@ class SPHRun:
         """Run up to `steps` steps, ending exactly at time `until` [s] if it comes first."""
         if until is not None:
             self.lmp.command(f"fix_modify integrate tstop {num(until, 'until')}")
+        start = self.step
+        while True:
+            self._run(steps - (self.step - start))
+            # the integrator ended the run early where h passed SETUP_AT of the cap (hstop): the
+            # rest after a set-up, so the chunks and the restart points stay where they were
+            if self.step - start >= steps or not self.fix_vector("integrate", 11):
+                break
+            if until is not None and until - self.time <= 1e-12 * max(abs(until), float(self.lmp.get_thermo("dt"))):
+                break  # (at until: as fix rotsph/integrate's tstop decides)
+
+    def _run(self, steps: int):
         if not self.need_setup and self.max_h() > SETUP_AT * self.fix_vector("integrate", 10):
             self.need_setup = True  # (decided from the state: a resumed run decides the same)
         if self.need_setup and self._collections is not None:
@@ -187,10 +198,15 @@ class SPHRun:
         # order as an uninterrupted run, on any number of ranks (bit-identical resumes). A
         # second set-up of the same state would only repeat the first (at 10k, 55 ms: five
         # steps' worth)
+        if self.need_setup and self._ran:
+            # atoms were deleted (the held field is then evaluated anew) or h neared the cap
+            for c in commands.gravity_keep(self.scene):
+                self.lmp.command(c)
         self.lmp.command(f"run {integer(steps)} pre {'yes' if self.need_setup else 'no'} post no")
         if self.need_setup:
             self._pe_removed = 0.0  # the set-up evaluated the gravity of the particles left
         self.need_setup = False
+        self._ran = True
 
     def max_h(self) -> float:
         """The largest h [m] of all atoms."""

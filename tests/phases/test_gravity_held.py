@@ -85,3 +85,23 @@ def test_changed_atoms_are_evaluated_at_once(tmp_path):
     assert nxt.fix_vector("gravity", 0) == 1
     assert nxt.gravity_held()["count"] == n - 1
     nxt.close()
+
+
+def test_a_set_up_in_the_same_instance_keeps_the_field(tmp_path):
+    """A set-up for a new neighbour reach (h neared its cap: SPHRun.advance, fix rotsph/integrate
+    hstop) changes no atom: the held field stays, bit for bit, with its energy. After a deletion
+    in the same instance the set-up evaluates at once, as in a new one."""
+    scene = _scene(tmp_path, 100.0)
+    run = _first_chunk(scene, tmp_path)
+    acc, held = gather(run.lmp, GRAVITY_CACHE), run.gravity_held()
+    run.need_setup = True
+    run.advance(5)
+    assert run.fix_vector("gravity", 0) == 1  # still the first set-up's evaluation only
+    assert run.gravity_held() == held and np.array_equal(gather(run.lmp, GRAVITY_CACHE), acc)
+    n = held["count"]
+    run.lmp.command(f"group gone id {n}")
+    run.lmp.command("delete_atoms group gone compress no")
+    run.need_setup = True
+    run.advance(0)
+    assert run.fix_vector("gravity", 0) == 2 and run.gravity_held()["count"] == n - 1
+    run.close()

@@ -256,7 +256,8 @@ def test_size_collections_cover_every_h_the_run_allows():
     assert b[-1] >= 2 * commands.HGROW * 600.0          # the integrator caps h at hgrow * max h
     assert b[0] >= 2 * np.quantile(h, 0.99)              # the bulk in the first collection
     assert all(x < y for x, y in zip(b, b[1:])) and len(b) <= 6
-    assert commands.size_collections(np.full(10, 1.0)) == pytest.approx([2.2, 3.3, 4.0], rel=1e-8)
+    assert commands.size_collections(np.full(10, 1.0), hgrow=2.0) == pytest.approx([2.2, 3.3, 4.0], rel=1e-8)
+    assert commands.size_collections(np.full(10, 1.0), hgrow=1.15) == pytest.approx([2.2, 2.3], rel=1e-8)
 
 
 def test_pair_lists_change_only_the_order_of_sums(stabilized, tmp_path, monkeypatch):

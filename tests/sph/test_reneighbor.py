@@ -42,14 +42,15 @@ def run(p, mode, steps, omega=0.0):
 
 
 def assert_same_state(a, b, rtol):
-    """Every array equal to rtol of its scale; e's scale is the specific energy budget,
+    """Every array equal to rtol of its scale (zero where its scale is zero); e's scale is the specific energy budget,
     e + v^2/2 (a body in free flight heats by round-off only)."""
     err = {}
     for k in KEYS:
         scale = np.abs(a[k]).max()
         if k == "d_e":
             scale += 0.5 * float(np.max(np.sum(a["v"] ** 2, axis=1)))
-        err[k] = float(np.abs(a[k] - b[k]).max() / scale)
+        # (an array that is zero in both, as S without stress, must stay zero)
+        err[k] = float(np.abs(a[k] - b[k]).max() / max(scale, np.finfo(float).tiny))
     print("relative differences:", {k: f"{v:.1e}" for k, v in err.items()})
     assert all(v <= rtol for v in err.values()), err
 
@@ -130,11 +131,89 @@ def test_two_bodies_on_two_ranks_meet(tmp_path):
     write_data(data, Particles(x=np.vstack([a, b]), m=2700.0, h=1.3, rho=2700.0, v=v), [-30, -10, -10], [40, 14, 14])
     script = os.path.join(HERE, "reneighbor_ranks.py")
     res = {}
-    for mode in ("relative", "absolute"):
-        out = tmp_path / f"{mode}.npz"
-        mpirun(script, data, out, 250, mode, np_=2)
-        res[mode] = dict(np.load(out))
+    for hgrow in (2.0, 1.15):    # (the pair style's default, the phases' ghost cutoff)
+        for mode in ("relative", "absolute"):
+            out = tmp_path / f"{mode}{hgrow}.npz"
+            mpirun(script, data, out, 250, mode, hgrow, np_=2)
+            res[mode, hgrow] = dict(np.load(out))
     print({k: (float(v["forced"]), float(v["spared"])) for k, v in res.items()})
-    assert res["absolute"]["d_rho"].max() > 2720.0    # they collided
-    assert res["relative"]["forced"] < res["absolute"]["forced"]
-    assert_same_state(res["absolute"], res["relative"], 1e-12)
+    for hgrow in (2.0, 1.15):
+        assert res["absolute", hgrow]["d_rho"].max() > 2720.0    # they collided
+        assert res["relative", hgrow]["forced"] < res["absolute", hgrow]["forced"]
+        assert_same_state(res["absolute", hgrow], res["relative", hgrow], 1e-12)
+
+
+@pytest.mark.mpi
+def test_fast_motion_far_from_the_cut_rebuilds_nothing_on_two_ranks(tmp_path):
+    """A cube at rest across the cut between 2 ranks, and a block far from it on one side flying
+    at 300 m/s along the cut (y), with the ghost cutoff of the phases' hgrow (1.15: 2 hcap + skin
+    is 0.65 m beyond the pairs' reach 2 max h). The flight is coherent (the cell bound spares it)
+    and crosses no boundary between the ranks, so the ghost test (reneighbor.h's ghosts_cover)
+    must not rebuild: the 2-rank run rebuilds exactly as often as the 1-rank run, and gives the
+    absolute trigger's state. Measured: 0 forced rebuilds and 297 spared in 300 steps on 1 and 2
+    ranks (absolute: 75); with the global bound that preceded it (2 max |d| <= 0.9 (cutghost - 2
+    max h)), 30 forced on 2 ranks, one each time the block had flown 0.29 m."""
+    cube = cubic_lattice([2.0, 0.0, 0.0], [8.0, 6.0, 6.0], 1.0)
+    fast = cubic_lattice([20.0, 0.0, 0.0], [24.0, 4.0, 4.0], 1.0)
+    v = np.zeros((len(cube) + len(fast), 3))
+    v[len(cube):, 1] = 300.0
+    data = tmp_path / "far.data"
+    write_data(data, Particles(x=np.vstack([cube, fast]), m=2700.0, h=1.3, rho=2700.0, v=v), [-30] * 3, [40] * 3)
+    script = os.path.join(HERE, "reneighbor_ranks.py")
+    res = {}
+    for np_, mode in ((1, "relative"), (2, "relative"), (2, "absolute")):
+        out = tmp_path / f"{mode}{np_}.npz"
+        mpirun(script, data, out, 300, mode, 1.15, np_=np_)
+        res[mode, np_] = dict(np.load(out))
+    print({k: (float(v["forced"]), float(v["spared"]), int(v["nghost"])) for k, v in res.items()})
+    r1, r2, a2 = res["relative", 1], res["relative", 2], res["absolute", 2]
+    assert r2["nghost"] > 0 and r1["nghost"] == 0    # the cube's atoms near the cut are ghosts
+    assert r2["forced"] == r1["forced"] and r2["spared"] == r1["spared"] > 250
+    assert a2["forced"] >= 50
+    assert_same_state(a2, r2, 1e-12)
+
+
+def expanding(alpha):
+    """A 6 m cube of cold ideal gas (no pressure: free flight) whose velocity is alpha (x - c)
+    [1/s]: div v = 3 alpha, so every h grows as exp(alpha t) (dh/dt = h div v / 3)."""
+    x = cubic_lattice([0, 0, 0], [6.0] * 3, 1.0)
+    x -= x.mean(axis=0)
+    return Particles(x=x, m=2700.0, h=1.3, rho=2700.0, v=alpha * x)
+
+
+def run_expanding(hstop, steps=400, again=0):
+    lmp = pyrotsph.new_lammps()
+    # cd 0.03: the density's value-to-derivative step lets h grow by alpha dt = cd / 3 = 1 % per step
+    setup_sph(lmp, expanding(50.0), [-40] * 3, [40] * 3, pair={"strength": False, "hgrow": 1.1, "evolve_h": "yes"},
+              materials={1: ("basalt", {"eos": "idealgas"})}, integrate={"hstop": hstop, "cd": 0.03})
+    vec = lambda i: lmp.extract_fix("integrate", 0, 1, i)
+    lmp.command(f"run {steps}")
+    out = {"step": lmp.extract_global("ntimestep"), "hmax": float(gather(lmp, "radius").max()),
+           "hcap": vec(10), "stopped": vec(11), "clamped": vec(5)}
+    if again:
+        lmp.command(f"run {again} pre yes")
+        out.update(step2=lmp.extract_global("ntimestep"), hcap2=vec(10), stopped2=vec(11))
+    lmp.close()
+    return out
+
+
+def test_a_run_ends_where_h_nears_its_cap():
+    """fix rotsph/integrate hstop F ends the run after the step at which the largest h passed F
+    hcap (hcap = hgrow x the largest h at the set-up), so that the caller sets up a new reach
+    before h meets the cap; without it, h is held at the cap (a clamp, counted). An expanding
+    cloud, h growing by about 1 % per step, hgrow 1.1, hstop 0.95: the run stops once h has grown
+    by 4.5 %, with no clamp; the next set-up gives a cap of 1.1 x the largest h then and clears the
+    flag. Measured: stopped after 5 of 400 steps (h at 0.957 of the cap); without hstop, 400
+    steps and 16,848 clamps."""
+    h0 = 1.3
+    r = run_expanding(0.95, again=400)
+    print(r)
+    assert r["hcap"] == pytest.approx(1.1 * h0) and r["stopped"] == 1.0 and r["clamped"] == 0
+    assert 0.95 * r["hcap"] < r["hmax"] < 0.96 * r["hcap"]    # (one step's growth past the trigger)
+    assert 3 <= r["step"] < 400
+    # the next run set up anew: the cap from the largest h then, and stopped again as h grew on
+    assert r["hcap2"] == pytest.approx(1.1 * r["hmax"]) and r["stopped2"] == 1.0
+    assert r["step"] + 3 <= r["step2"] < r["step"] + 400
+    off = run_expanding(0.0)
+    print(off)
+    assert off["step"] == 400 and off["stopped"] == 0.0 and off["clamped"] > 0

@@ -136,7 +136,9 @@ void FixRotSPHGravity::init()
 
 void FixRotSPHGravity::setup(int)
 {
-  if (held_pending) {
+  if (keep_pending) {
+    keep_pending = false;    // the field of this instance's last evaluation, as it stands
+  } else if (held_pending) {
     // the field held by the run this one continues (its cache restored into the per-atom
     // array): used until it is due, or at once re-evaluated if the group's atoms changed
     held_pending = false;
@@ -148,6 +150,15 @@ void FixRotSPHGravity::setup(int)
     last_step = -1;    // always evaluate at the start of a run (atoms may have changed in between)
   }
   post_force(0);
+}
+
+// fix_modify ID keep: only a held field (reuse, no extrapolation) that this instance evaluated
+int FixRotSPHGravity::modify_param(int narg, char **arg)
+{
+  if (strcmp(arg[0], "keep") != 0) return 0;
+  (void) narg;
+  keep_pending = reuse > 0.0 && !extrapolate && !cache_name.empty() && last_step >= 0;
+  return 1;
 }
 
 void FixRotSPHGravity::min_setup(int vflag) { setup(vflag); }

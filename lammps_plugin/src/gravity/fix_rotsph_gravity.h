@@ -27,6 +27,7 @@ class FixRotSPHGravity : public Fix {
   double compute_scalar() override;
   double compute_vector(int) override;
   double memory_usage() override;
+  int modify_param(int, char **) override;
   void write_restart(FILE *) override;
   void restart(char *) override;
 
@@ -50,6 +51,10 @@ class FixRotSPHGravity : public Fix {
   // of N group atoms with potential energy E [J] (a run continued in a new instance): the first
   // set-up uses it while it is due-free, instead of evaluating
   bool held_pending = false;
+  // fix_modify ID keep: the next set-up of this instance keeps the held field it has (the caller
+  // changed no atom; a set-up for a new neighbour reach), re-evaluated only if due or if the
+  // group's atom count changed, as between steps
+  bool keep_pending = false;
   double held_time = 0.0, held_energy = 0.0;
   bigint held_count = -1;
   bigint nevals = 0;

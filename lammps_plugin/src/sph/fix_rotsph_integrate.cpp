@@ -43,7 +43,7 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
   next_reneighbor = -1;
   scalar_flag = 1;
   vector_flag = 1;
-  size_vector = 11;
+  size_vector = 12;
   comm_forward = PyroSPH::RENEIGH_RECORD;
   extscalar = 0;
   extvector = 0;
@@ -114,6 +114,10 @@ FixRotSPHIntegrate::FixRotSPHIntegrate(LAMMPS *lmp, int narg, char **arg) : Fix(
       if (v == "relative") reneigh_relative = true;
       else if (v == "absolute") reneigh_relative = false;
       else error->all(FLERR, "fix rotsph/integrate: unknown reneighbor '{}' (relative, absolute)", v);
+    } else if (k == "hstop") {
+      hstop_at = num(i, "hstop");
+      if (!(hstop_at >= 0.0 && hstop_at <= 1.0))
+        error->all(FLERR, "fix rotsph/integrate: 'hstop' must be in [0, 1] (0 = off), got {}", hstop_at);
     } else if (k == "adapt") {
       if (i + 1 >= narg) error->all(FLERR, "fix rotsph/integrate: keyword 'adapt' is missing its value");
       adapt = utils::logical(FLERR, arg[++i], false, lmp) == 1;
@@ -201,6 +205,7 @@ void FixRotSPHIntegrate::clamp(int i)
 
 void FixRotSPHIntegrate::setup(int)
 {
+  hstopped = false;    // a new hcap (pre yes); a run without set-up keeps its flag
   refresh();
   if (adapt) choose_dt();
 }
@@ -216,6 +221,16 @@ void FixRotSPHIntegrate::post_neighbor()
     X.hhold[i] = atom->radius[i];
   }
   PyroSPH::release_free_slots(lmp);    // atoms moved: the pages of the free slots go back (state.h)
+  const bool boxes = comm->nprocs > 1 && comm->style == Comm::BRICK && comm->mode == Comm::SINGLE &&
+      !domain->triclinic;
+  if (boxes) {
+    const double mine[6] = {domain->sublo[0], domain->sublo[1], domain->sublo[2],
+                            domain->subhi[0], domain->subhi[1], domain->subhi[2]};
+    sub_boxes.resize(6 * static_cast<size_t>(comm->nprocs));
+    MPI_Allgather(mine, 6, MPI_DOUBLE, sub_boxes.data(), 6, MPI_DOUBLE, world);
+  } else {
+    sub_boxes.clear();
+  }
 }
 
 void FixRotSPHIntegrate::initial_integrate(int)
@@ -280,15 +295,37 @@ void FixRotSPHIntegrate::post_integrate()
   const double *h = atom->radius;
   const int nlocal = atom->nlocal;
   double dmax = 0.0, dhmax = 0.0, hmax = 0.0;
+  // how far this rank's atoms are outside its sub-domain of the build, per axis and side (the
+  // ghost test, reneighbor.h)
+  double out[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+  const double *mybox = sub_boxes.empty() ? nullptr : &sub_boxes[6 * static_cast<size_t>(comm->me)];
   for (int i = 0; i < nlocal; i++) {
     const double dx = x[i][0] - X.xhold[i][0], dy = x[i][1] - X.xhold[i][1],
                  dz = x[i][2] - X.xhold[i][2];
     dmax = std::fmax(dmax, dx * dx + dy * dy + dz * dz);
     dhmax = std::fmax(dhmax, h[i] - X.hhold[i]);
     hmax = std::fmax(hmax, h[i]);
+    if (mybox)
+      for (int k = 0; k < 3; k++) {
+        out[k] = std::fmax(out[k], mybox[k] - x[i][k]);
+        out[3 + k] = std::fmax(out[3 + k], x[i][k] - mybox[3 + k]);
+      }
   }
-  double loc[3] = {std::sqrt(dmax), dhmax, hmax}, all[3];
-  MPI_Allreduce(loc, all, 3, MPI_DOUBLE, MPI_MAX, world);
+  // every rank's values (those of the ghost test too), and the maxima of the first three
+  constexpr int W = 9;
+  const int np = comm->nprocs;
+  double loc[W] = {std::sqrt(dmax), dhmax, hmax};
+  for (int k = 0; k < 6; k++) loc[3 + k] = out[k];
+  rank_moves.resize(W * static_cast<size_t>(np));
+  MPI_Allgather(loc, W, MPI_DOUBLE, rank_moves.data(), W, MPI_DOUBLE, world);
+  double all[3] = {0.0, 0.0, 0.0};
+  for (int r = 0; r < np; r++)
+    for (int k = 0; k < 3; k++) all[k] = std::fmax(all[k], rank_moves[W * r + k]);
+  if (hstop_at > 0.0 && all[2] > hstop_at * pair->h_cap() && !hstopped) {
+    // the loop ends before the next step (as fix halt); h grows by far less than the margin in one step
+    timer->force_timeout();
+    stopped = hstopped = true;
+  }
   if (all[0] + all[1] <= 0.45 * neighbor->skin) return;
   const bool periodic = domain->xperiodic || domain->yperiodic || domain->zperiodic;
   // On several ranks the cell bound sees only each rank's local and ghost atoms. An atom that
@@ -296,16 +333,28 @@ void FixRotSPHIntegrate::post_integrate()
   // sub-domain, so it meets one of its atoms only after the two together moved cutghost - 2 max h:
   // rebuild before that, whatever their relative motion (so also two bodies on two ranks that
   // approach each other, each moving as a whole).
+  // Per rank (sub_boxes set): its atoms that were no ghosts of another rank against where that
+  // rank's atoms can be now (reneighbor.h), so that motion far from every boundary does not count.
   const double cutghost = std::fmin(comm->cutghost[0], std::fmin(comm->cutghost[1], comm->cutghost[2]));
-  const bool ghosts_hold = comm->nprocs == 1 || 2.0 * all[0] <= 0.9 * (cutghost - 2.0 * all[2]);
-  if (reneigh_relative && !periodic && ghosts_hold && all[2] > 0.0) {
+  const bool global_hold = comm->nprocs == 1 || 2.0 * all[0] <= 0.9 * (cutghost - 2.0 * all[2]);
+  const bool per_rank = !global_hold && !sub_boxes.empty();
+  if (reneigh_relative && !periodic && (global_hold || per_rank) && all[2] > 0.0) {
+    bool hold = true;
+    if (per_rank) {
+      std::vector<double> outs(6 * static_cast<size_t>(np));
+      for (int r = 0; r < np; r++)
+        for (int k = 0; k < 6; k++) outs[6 * r + k] = rank_moves[W * r + 3 + k];
+      const PyroSPH::SubDomains sd{np, comm->me, sub_boxes.data(), outs.data(), loc[0]};
+      // (0.9 of the margin, as the global bound above)
+      hold = PyroSPH::ghosts_cover(nlocal, x, X.xhold, sd, cutghost, 2.0 * all[2] / 0.9);
+    }
     const int nghost = atom->nghost;
     // the ghosts' records from their owners (none on one rank); local atoms are read in place
     reneigh_rec.resize(static_cast<size_t>(PyroSPH::RENEIGH_RECORD) * nghost);
     comm->forward_comm(this);
     // a pair inside its support is within h_i + h_j <= 2 max h: one cell or two adjacent ones
     const PyroSPH::DisplacementSource src{nlocal, x, X.xhold, h, X.hhold, nghost, reneigh_rec.data()};
-    double bound = PyroSPH::relative_displacement_bound(src, 2.0 * all[2]), worst;
+    double bound = hold ? PyroSPH::relative_displacement_bound(src, 2.0 * all[2]) : BIG, worst;
     MPI_Allreduce(&bound, &worst, 1, MPI_DOUBLE, MPI_MAX, world);
     if (worst <= 0.9 * neighbor->skin) {
       nspared++;
@@ -538,7 +587,8 @@ double FixRotSPHIntegrate::compute_scalar() { return dt_last; }
 
 // 1 dt, 2 CFL dt, 3 derivative dt, 4 acceleration dt, 5 forced rebuilds, 6 h clamps,
 // 7 atom ID and 8 quantity (1 rho, 2 e, 3 D^(1/3), 4 S) that limited the derivative dt,
-// 9 divergence dt
+// 9 divergence dt, 10 spared rebuilds, 11 hcap [m], 12 whether h passed hstop x hcap (the run
+// ended there; cleared by the next set-up)
 double FixRotSPHIntegrate::compute_vector(int n)
 {
   switch (n) {
@@ -552,6 +602,7 @@ double FixRotSPHIntegrate::compute_vector(int n)
     case 8: return dt_div;
     case 9: return (double) nspared;
     case 10: return pair ? pair->h_cap() : 0.0;
+    case 11: return hstopped ? 1.0 : 0.0;
     case 5: {
       double loc = (double) nclamped, all;
       MPI_Allreduce(&loc, &all, 1, MPI_DOUBLE, MPI_SUM, world);

@@ -61,6 +61,14 @@ class FixRotSPHIntegrate : public Fix {
   double deriv_tag = 0, deriv_q = 0;    // atom and quantity that limited the derivative dt
   double tstop = -1.0;    // fix_modify ID tstop T: land on T exactly and end the run there
   bool stopped = false;
+  // keyword hstop F: end the run after the step at which the largest h passed F hcap (0 = off),
+  // so that the caller sets up again (a new hcap and ghost reach) before h meets the cap
+  double hstop_at = 0.0;
+  bool hstopped = false;
+  // the ranks' sub-domains at the last build and their atoms' largest displacements since
+  // (the ghost test of reneighbor.h); empty when that test does not apply (one rank, a tiled
+  // or multi-cutoff communication, a triclinic box)
+  std::vector<double> sub_boxes, rank_moves;
 
   void refresh();
   void clamp(int i);

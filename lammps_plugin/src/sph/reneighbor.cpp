@@ -87,4 +87,40 @@ double relative_displacement_bound(const DisplacementSource &src, double L)
   return worst;
 }
 
+bool ghosts_cover(int nlocal, const double *const *x, const double *const *xhold, const SubDomains &d,
+                  double cutghost, double reach)
+{
+  if (d.nprocs <= 1) return true;
+  const double *mine = d.box + 6 * d.me;
+  // an atom at the slab's edge may or may not have been sent: count it as not sent
+  const double sent = 0.999 * cutghost;
+  const double need = reach * (1.0 + 1e-9);    // (round-off: an atom at the bound is not clear)
+  for (int b = 0; b < d.nprocs; b++) {
+    if (b == d.me) continue;
+    const double *box = d.box + 6 * b, *out = d.out + 6 * b;
+    // this rank's atoms were inside its own box at the build and moved by at most dmax_me:
+    // clear of rank b along one side of one axis, all of them
+    bool all_clear = false;
+    for (int k = 0; k < 3 && !all_clear; k++)
+      all_clear = box[k] - mine[3 + k] - d.dmax_me - out[k] > need ||
+          mine[k] - box[3 + k] - d.dmax_me - out[3 + k] > need;
+    if (all_clear) continue;
+    for (int i = 0; i < nlocal; i++) {
+      bool sent_here = true, clear = false;
+      for (int k = 0; k < 3; k++) {
+        if (box[k] - xhold[i][k] > sent) {    // below rank b along k by more than cutghost
+          sent_here = false;
+          clear = clear || box[k] - x[i][k] - out[k] > need;
+        }
+        if (xhold[i][k] - box[3 + k] > sent) {
+          sent_here = false;
+          clear = clear || x[i][k] - box[3 + k] - out[3 + k] > need;
+        }
+      }
+      if (!sent_here && !clear) return false;
+    }
+  }
+  return true;
+}
+
 }    // namespace PyroSPH

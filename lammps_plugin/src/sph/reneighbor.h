@@ -33,5 +33,26 @@ struct DisplacementSource {
 //! one cell or in two adjacent cells of edge L [m].
 double relative_displacement_bound(const DisplacementSource &src, double L);
 
+//! The ranks' sub-domains at the last build (an orthogonal brick of ranks) and, per rank, how far
+//! its local atoms now lie outside its sub-domain along each axis [m]: for x, y, z the largest
+//! lo_k - x_k and the largest x_k - hi_k, at least 0.
+struct SubDomains {
+  int nprocs, me;
+  const double *box;    // 6 per rank: lo x y z, hi x y z [m]
+  const double *out;    // 6 per rank: below lo x y z, above hi x y z [m]
+  double dmax_me;       // the largest displacement of this rank's atoms since the build [m]
+};
+
+//! Whether the ghosts of the last build still hold every pair of this rank's atoms with another
+//! rank's within h_i + h_j <= reach [m]. LAMMPS's brick sends an atom to a rank when it lies within
+//! cutghost [m] of that rank's sub-domain along every axis, so an atom that was not sent was
+//! farther than cutghost along one axis, on one side. Along that axis the other rank's atoms
+//! reach no farther out than its `out`, so the atom is clear of all of them while its distance
+//! to the sub-domain along that axis, less `out`, stays above reach. A global bound (2 max |d| <=
+//! cutghost - reach) lets one fast ejectum anywhere decide; this one only motion across the
+//! boundaries between ranks. Each rank checks its own atoms; the answer is this rank's.
+bool ghosts_cover(int nlocal, const double *const *x, const double *const *xhold, const SubDomains &d,
+                  double cutghost, double reach);
+
 }    // namespace PyroSPH
 #endif
