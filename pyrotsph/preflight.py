@@ -31,8 +31,8 @@ NBODY_SECONDS_PER_SPHERE_STEP = 2e-7
 #: (benchmarks/memory_phases.py; docs/performance.md, "Memory"), solved for the part that the ranks
 #: share and the part that each holds whole (the gravity tree, the gathered state, the ghosts)
 MEMORY_START_UP_B = 112e6
-MEMORY_DISTRIBUTED_B = 1235.0
-MEMORY_REPLICATED_B = 755.0
+MEMORY_DISTRIBUTED_B = 1410.0
+MEMORY_REPLICATED_B = 585.0
 #: the target is cut from its lattice exactly up to this many particles (beyond: as asked)
 EXACT_COUNT_UP_TO = 5_000_000
 
