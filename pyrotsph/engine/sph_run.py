@@ -183,7 +183,9 @@ class SPHRun:
                 break  # (at until: as fix rotsph/integrate's tstop decides)
 
     def _run(self, steps: int):
-        if not self.need_setup and self.max_h() > SETUP_AT * self.fix_vector("integrate", 10):
+        # (the fix's flag too: the step's last half-kick may have taken h back below SETUP_AT)
+        if not self.need_setup and (self.fix_vector("integrate", 11)
+                                    or self.max_h() > SETUP_AT * self.fix_vector("integrate", 10)):
             self.need_setup = True  # (decided from the state: a resumed run decides the same)
         if self.need_setup and self._collections is not None:
             # each set-up sets hcap anew from the current max h: the collections must reach it

@@ -94,7 +94,9 @@ def test_relative_trigger_on_two_and_four_ranks(tmp_path):
     corners), which must carry the record their owner sent, as integrator state is not carried
     to ghosts. Measured before that (their displacement read from the ghost slots): 26 rebuilds
     and 0 spared, against 12 and 166 on 1 and 2 ranks; after, 12 and 166 on 4 ranks too. 4 ranks
-    on fewer cores: a state check of 300 small steps (1.2 s), never timed."""
+    on fewer cores: a state check of 300 small steps (1.2 s), never timed. On 4 ranks with the
+    phases' ghost cutoff (hgrow 1.15: the global bound fails after 0.29 m of flight, so the
+    per-rank ghost test decides) the same 12 and 166, the same state to 1e-14."""
     data = tmp_path / "blocks.data"
     write_data(data, blocks(300.0), [-30] * 3, [40] * 3)
     script = os.path.join(HERE, "reneighbor_ranks.py")
@@ -104,6 +106,10 @@ def test_relative_trigger_on_two_and_four_ranks(tmp_path):
             out = tmp_path / f"{mode}{np_}.npz"
             mpirun(script, data, out, 300, mode, np_=np_)
             res[mode, np_] = dict(np.load(out))
+    # and the phases' ghost cutoff (hgrow 1.15) on 4 ranks, where the per-rank ghost test decides
+    # across the grid's corners too (reneighbor.h's ghosts_cover)
+    mpirun(script, data, tmp_path / "tight4.npz", 300, "relative", 1.15, np_=4)
+    res["tight", 4] = dict(np.load(tmp_path / "tight4.npz"))
     print({k: (float(v["forced"]), float(v["spared"])) for k, v in res.items()})
     for np_ in (1, 2):
         assert res["relative", np_]["forced"] < res["absolute", np_]["forced"]
@@ -112,6 +118,8 @@ def test_relative_trigger_on_two_and_four_ranks(tmp_path):
     r1, r4 = res["relative", 1], res["relative", 4]
     assert r4["forced"] == r1["forced"] and r4["spared"] == r1["spared"]
     assert_same_state(r1, r4, 1e-6)
+    assert res["tight", 4]["forced"] == r1["forced"] and res["tight", 4]["spared"] == r1["spared"]
+    assert_same_state(r1, res["tight", 4], 1e-6)
 
 
 @pytest.mark.mpi
