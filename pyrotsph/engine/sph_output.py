@@ -84,12 +84,13 @@ class ResultsFile:
                     g.create_dataset(k, data=state[k], compression="gzip", compression_opts=1)
 
 
-def read_snapshot(path, index=-1) -> dict:
-    """A snapshot as a dict of arrays (index -1 = the last)."""
+def read_snapshot(path, index=-1, fields=None) -> dict:
+    """A snapshot as a dict of arrays (index -1 = the last); fields: only these arrays (those of
+    them it has), else all (the plots of a 100k run read a few of 19 columns)."""
     with h5py.File(os.fspath(path), "r") as f:
         names = sorted(f["snapshots"])
         g = f["snapshots"][names[index]]
-        out = {k: g[k][()] for k in g}
+        out = {k: g[k][()] for k in g if fields is None or k in fields}
         out["time"] = float(g.attrs["time"])
         return out
 

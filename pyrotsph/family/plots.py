@@ -33,7 +33,7 @@ def write_plots(out, frags, results_file, *, fit=None, history=None, members=Non
     (x, r of the spheres of the largest aggregate, granular mode), the largest remnant's shape."""
     plt = _plt()
     write_sfd_plot(os.path.join(out, "sfd.png"), frags, fit)
-    snap = read_snapshot(results_file, -1)
+    snap = read_snapshot(results_file, -1, SLICE_FIELDS + ("e",))
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, key, lab in ((axs[0], "D", "damage D"), (axs[1], "e", "specific energy [J/kg]")):
         c = snap[key] if key == "D" else np.log10(np.maximum(snap[key], 1.0))
@@ -48,6 +48,8 @@ def write_plots(out, frags, results_file, *, fit=None, history=None, members=Non
     fig.tight_layout()
     fig.savefig(os.path.join(out, "damage.png"), dpi=120)
     plt.close(fig)
+    del snap, sc, fig, axs
+    _collect()
     write_energy_plot(os.path.join(out, "energy.png"), read_diagnostics(results_file))
     write_ejecta_speed_plot(os.path.join(out, "ejecta_speed.png"), results_file)
     write_impact_plot(os.path.join(out, "impact.png"), results_file)
@@ -62,6 +64,19 @@ def _save(fig, path, dpi=120):
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
+    _collect()
+
+
+def _collect():
+    """A closed figure is a cycle of objects that holds its artists' data until the collector
+    runs: without this, each plot of a 100k run kept 6-20 MB until the analysis ended."""
+    import gc
+
+    gc.collect()
+
+
+#: what a slice plot reads of a snapshot
+SLICE_FIELDS = ("x", "v", "D", "h", "type")
 
 
 def _slice(snap):
@@ -108,8 +123,8 @@ def handoff_speeds(results_file) -> tuple[np.ndarray, np.ndarray, float]:
 
     from ..engine.sph_output import scene_of
 
-    snap = read_snapshot(results_file, -1)
-    x, v, m = snap["x"], snap["v"], snap["mass"]
+    snap = read_snapshot(results_file, -1, ("v", "mass"))
+    v, m = snap["v"], snap["mass"]
     with h5py.File(os.fspath(results_file), "r") as f:
         if "escaped" in f and "v" in f["escaped"]:
             v = np.concatenate([v, f["escaped/v"][()]])
@@ -146,23 +161,30 @@ def write_impact_plot(path, results_file, panels=4):
     with h5py.File(os.fspath(results_file), "r") as f:
         n = len(f["snapshots"])
     idx = sorted({int(round(k)) for k in np.linspace(0, n - 1, min(panels, n))})
-    snaps = [read_snapshot(results_file, k) for k in idx]
-    lim = max(float(np.abs(s["x"][:, :2]).max()) for s in snaps) / 1e3
-    vmax = max(float(np.linalg.norm(s["v"], axis=1).max()) for s in snaps) or 1.0
-    fig, axs = plt.subplots(2, len(snaps), figsize=(3.2 * len(snaps) + 1, 6.4), squeeze=False)
-    for j, s in enumerate(snaps):
+    # one snapshot at a time, and of each only its slice kept: the scales over all of them first
+    lim, vmax, slices = 0.0, 0.0, []
+    for k in idx:
+        s = read_snapshot(results_file, k, SLICE_FIELDS)
+        lim = max(lim, float(np.abs(s["x"][:, :2]).max()) / 1e3)
+        vmax = max(vmax, float(np.linalg.norm(s["v"], axis=1).max()))
         sel = _slice(s)
+        slices.append({"x": s["x"][sel], "D": s["D"][sel], "speed": np.linalg.norm(s["v"][sel], axis=1),
+                       "time": s["time"]})
+        del s, sel
+    vmax = vmax or 1.0
+    fig, axs = plt.subplots(2, len(slices), figsize=(3.2 * len(slices) + 1, 6.4), squeeze=False)
+    for j, s in enumerate(slices):
         for i, (c, kw, lab) in enumerate(((s["D"], {"vmin": 0.0, "vmax": 1.0, "cmap": "inferno"}, "damage D"),
-                                          (np.linalg.norm(s["v"], axis=1), {"vmin": 0.0, "vmax": vmax,
-                                                                            "cmap": "viridis"}, "speed [m/s]"))):
+                                          (s["speed"], {"vmin": 0.0, "vmax": vmax,
+                                                        "cmap": "viridis"}, "speed [m/s]"))):
             ax = axs[i, j]
-            sc = ax.scatter(s["x"][sel, 0] / 1e3, s["x"][sel, 1] / 1e3, c=c[sel], s=3, **kw)
+            sc = ax.scatter(s["x"][:, 0] / 1e3, s["x"][:, 1] / 1e3, c=c, s=3, **kw)
             ax.set_xlim(-lim, lim), ax.set_ylim(-lim, lim), ax.set_aspect("equal")
             ax.set_title(f"t = {s['time']:.3g} s", fontsize=8)
             ax.set_xlabel("x [km]", fontsize=7)
             if j == 0:
                 ax.set_ylabel("y [km]", fontsize=7)
-            if j == len(snaps) - 1:
+            if j == len(slices) - 1:
                 fig.colorbar(sc, ax=ax, label=lab)
     fig.suptitle("the impact over time: equatorial slices")
     _save(fig, path, 110)
