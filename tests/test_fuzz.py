@@ -127,7 +127,7 @@ STYLES = {  # (command prefix, keywords of the style, base set-up)
                                       "fracture", "weibull_m", "weibull_k", "u_iv", "u_cv", "u_melt", "gamma",
                                       "cg_frac", "cs_floor", "till_A", "till_B"], "sph"),
     "fix rotsph/integrate": ("fix fz all rotsph/integrate", ["scheme", "courant", "cd", "caccel", "cd_group",
-                                                              "scale", "rho", "e", "S", "D", "dtmin", "dtmax"], "sph_noint"),
+                                                              "scale", "rho", "e", "S", "D", "dtmin", "dtmax", "hstop"], "sph_noint"),
     "fix rotsph/flaws": ("fix fz target rotsph/flaws", ["seed", "volume"], "sph_frac"),
     "fix rotsph/gravity": ("fix fz all rotsph/gravity", ["theta", "order", "soften", "G", "every", "reuse",
                                                          "method", "leaf"], "sph"),

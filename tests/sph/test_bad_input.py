@@ -72,6 +72,8 @@ def test_material_not_defined(lmp, tmp_path):
     ("divergence", ["divergence", "missing its value"]),
     ("reneighbor sometimes", ["unknown reneighbor", "sometimes", "relative, absolute"]),
     ("reneighbor", ["reneighbor", "missing its value"]),
+    ("hstop 1.5", ["hstop", "[0, 1]", "1.5"]),
+    ("hstop", ["hstop", "missing its value"]),
 ])
 def test_integrator_errors(lmp, tmp_path, args, words):
     base(lmp, tmp_path)
