@@ -33,7 +33,7 @@ def write_plots(out, frags, results_file, *, fit=None, history=None, members=Non
     (x, r of the spheres of the largest aggregate, granular mode), the largest remnant's shape."""
     plt = _plt()
     write_sfd_plot(os.path.join(out, "sfd.png"), frags, fit)
-    snap = read_snapshot(results_file, -1, SLICE_FIELDS + ("e",))
+    snap = read_snapshot(results_file, -1, ("x", "D", "e", "h", "type"))
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, key, lab in ((axs[0], "D", "damage D"), (axs[1], "e", "specific energy [J/kg]")):
         c = snap[key] if key == "D" else np.log10(np.maximum(snap[key], 1.0))
@@ -45,11 +45,8 @@ def write_plots(out, frags, results_file, *, fit=None, history=None, members=Non
         ax.set_xlabel("x [km]")
         ax.set_ylabel("y [km]")
         ax.set_title(f"t = {snap['time']:.3g} s, equatorial slice")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "damage.png"), dpi=120)
-    plt.close(fig)
-    del snap, sc, fig, axs
-    _collect()
+    _save(fig, os.path.join(out, "damage.png"), 120)
+    del snap  # (the hand-off's whole state: not held through the plots below)
     write_energy_plot(os.path.join(out, "energy.png"), read_diagnostics(results_file))
     write_ejecta_speed_plot(os.path.join(out, "ejecta_speed.png"), results_file)
     write_impact_plot(os.path.join(out, "impact.png"), results_file)

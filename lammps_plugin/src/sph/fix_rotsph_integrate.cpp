@@ -341,10 +341,7 @@ void FixRotSPHIntegrate::post_integrate()
   if (reneigh_relative && !periodic && (global_hold || per_rank) && all[2] > 0.0) {
     bool hold = true;
     if (per_rank) {
-      std::vector<double> outs(6 * static_cast<size_t>(np));
-      for (int r = 0; r < np; r++)
-        for (int k = 0; k < 6; k++) outs[6 * r + k] = rank_moves[W * r + 3 + k];
-      const PyroSPH::SubDomains sd{np, comm->me, sub_boxes.data(), outs.data(), loc[0]};
+      const PyroSPH::SubDomains sd{np, comm->me, sub_boxes.data(), rank_moves.data() + 3, W, loc[0]};
       // (0.9 of the margin, as the global bound above)
       hold = PyroSPH::ghosts_cover(nlocal, x, X.xhold, sd, cutghost, 2.0 * all[2] / 0.9);
     }

@@ -97,7 +97,7 @@ bool ghosts_cover(int nlocal, const double *const *x, const double *const *xhold
   const double need = reach * (1.0 + 1e-9);    // (round-off: an atom at the bound is not clear)
   for (int b = 0; b < d.nprocs; b++) {
     if (b == d.me) continue;
-    const double *box = d.box + 6 * b, *out = d.out + 6 * b;
+    const double *box = d.box + 6 * b, *out = d.out + static_cast<size_t>(d.stride) * b;
     // this rank's atoms were inside its own box at the build and moved by at most dmax_me:
     // clear of rank b along one side of one axis, all of them
     bool all_clear = false;

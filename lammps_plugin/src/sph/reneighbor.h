@@ -39,7 +39,8 @@ double relative_displacement_bound(const DisplacementSource &src, double L);
 struct SubDomains {
   int nprocs, me;
   const double *box;    // 6 per rank: lo x y z, hi x y z [m]
-  const double *out;    // 6 per rank: below lo x y z, above hi x y z [m]
+  const double *out;    // 6 per rank, `stride` apart: below lo x y z, above hi x y z [m]
+  int stride;
   double dmax_me;       // the largest displacement of this rank's atoms since the build [m]
 };
 
